@@ -1,0 +1,15 @@
+//! # unidex-common
+//!
+//! Everything two unidex roles share. Each module has one job:
+//!
+//! - [`hand`]: the robot hand — URDF loading into a kinematic tree, batched forward kinematics
+//!   (a fast CPU one and a differentiable candle one), the actuator couplings, the hand's
+//!   contact/keypoint data and the analytic hand SDF.
+//! - [`objects`]: the object library — procedural categories, mesh import, canonicalisation,
+//!   convex decomposition, surface point clouds, splits and manifests.
+//! - [`glam_bridge`]: the one place where nalgebra values meet parry/rapier's glam types.
+#![deny(missing_docs)]
+
+pub mod glam_bridge;
+pub mod hand;
+pub mod objects;

@@ -1,0 +1,189 @@
+//! `unidex bench`: speed figures as JSON lines, medians of repeated timed samples.
+
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use candle_core::{DType, Device, Tensor};
+use clap::{Args, Subcommand};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3, convert};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use unidex_common::hand::{HandModel, HandSdf, Kinematics, TensorHand, tensor_hand::root_tensors};
+
+/// `unidex bench ...`
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Forward kinematics: hand states per second (CPU f32 and f64, candle f32).
+    Fk {
+        /// Hand states per batch.
+        #[arg(long, default_value_t = 1024)]
+        batch: usize,
+        #[command(flatten)]
+        common: BenchArgs,
+    },
+    /// Hand SDF: point evaluations per second (CPU f32, candle f32).
+    Sdf {
+        /// Hand states per batch.
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        /// Query points per hand state.
+        #[arg(long, default_value_t = 2048)]
+        points: usize,
+        #[command(flatten)]
+        common: BenchArgs,
+    },
+}
+
+/// Settings every benchmark shares.
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Worker threads for the CPU paths (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Timed samples; the median is reported.
+    #[arg(long, default_value_t = 7)]
+    samples: usize,
+    /// Minimum length of one sample, in milliseconds.
+    #[arg(long, default_value_t = 300)]
+    sample_ms: u64,
+    /// Accepted for symmetry with other commands: the output is always one JSON line.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs a benchmark and prints its JSON line.
+pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
+    let (BenchCommand::Fk { common, .. } | BenchCommand::Sdf { common, .. }) = &cmd;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(common.threads.unwrap_or(0))
+        .build()
+        .context("building the benchmark thread pool")?;
+    let out = pool.install(|| match &cmd {
+        BenchCommand::Fk { batch, common } => bench_fk(*batch, common),
+        BenchCommand::Sdf { batch, points, common } => bench_sdf(*batch, *points, common),
+    })?;
+    println!("{out}");
+    Ok(())
+}
+
+/// Median seconds per call of `f`, each sample running `f` until `sample_ms` has passed.
+fn median_secs(args: &BenchArgs, mut f: impl FnMut()) -> f64 {
+    f(); // warm-up: caches, allocations, lazily built state
+    let min = Duration::from_millis(args.sample_ms);
+    let mut per_call: Vec<f64> = (0..args.samples.max(1))
+        .map(|_| {
+            let start = Instant::now();
+            let mut calls = 0u32;
+            while start.elapsed() < min || calls == 0 {
+                f();
+                calls += 1;
+            }
+            start.elapsed().as_secs_f64() / f64::from(calls)
+        })
+        .collect();
+    per_call.sort_by(f64::total_cmp);
+    per_call[per_call.len() / 2]
+}
+
+fn random_states(model: &HandModel, batch: usize) -> (Vec<Isometry3<f64>>, Vec<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let roots = (0..batch)
+        .map(|_| {
+            let t = Vector3::new(
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(0.0..0.3),
+            );
+            let r = UnitQuaternion::from_scaled_axis(Vector3::new(
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-3.0..3.0),
+            ));
+            Isometry3::from_parts(Translation3::from(t), r)
+        })
+        .collect();
+    let joints = (0..batch).flat_map(|_| model.sample_joints(&mut rng)).collect();
+    (roots, joints)
+}
+
+fn bench_fk(batch: usize, args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
+    let model = HandModel::shadow_hand();
+    let (roots, joints) = random_states(&model, batch);
+    let links = model.links.len();
+
+    let k64 = Kinematics::<f64>::new(&model);
+    let mut out64 = vec![Isometry3::identity(); batch * links];
+    let s64 = median_secs(args, || k64.forward_batch(&roots, &joints, &mut out64).expect("shapes match"));
+
+    let k32 = Kinematics::<f32>::new(&model);
+    let (roots32, joints32): (Vec<Isometry3<f32>>, Vec<f32>) =
+        (roots.iter().map(|r| convert(*r)).collect(), joints.iter().map(|&q| q as f32).collect());
+    let mut out32 = vec![Isometry3::identity(); batch * links];
+    let s32 = median_secs(args, || k32.forward_batch(&roots32, &joints32, &mut out32).expect("shapes match"));
+
+    let device = Device::Cpu;
+    let hand = TensorHand::new(&model, &device, DType::F32)?;
+    let (rot, trans) = root_tensors(&roots, &device, DType::F32)?;
+    let q = Tensor::from_vec(joints32.clone(), (batch, model.dof()), &device)?;
+    let st = median_secs(args, || {
+        hand.forward(&rot, &trans, &q).expect("shapes match");
+    });
+    Ok(json!({
+        "bench": "fk",
+        "batch": batch,
+        "threads": rayon::current_num_threads(),
+        "links": links,
+        "cpu_f32_hand_states_per_sec": batch as f64 / s32,
+        "cpu_f64_hand_states_per_sec": batch as f64 / s64,
+        "candle_f32_hand_states_per_sec": batch as f64 / st,
+    }))
+}
+
+fn bench_sdf(batch: usize, n_points: usize, args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
+    let model = HandModel::shadow_hand();
+    let (roots, joints) = random_states(&model, batch);
+    let links = model.links.len();
+    let k32 = Kinematics::<f32>::new(&model);
+    let roots32: Vec<Isometry3<f32>> = roots.iter().map(|r| convert(*r)).collect();
+    let joints32: Vec<f32> = joints.iter().map(|&q| q as f32).collect();
+    let mut poses = vec![Isometry3::identity(); batch * links];
+    k32.forward_batch(&roots32, &joints32, &mut poses)?;
+    // Query points spread over the hand's workspace, as object surface points would be.
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let points: Vec<Point3<f32>> = (0..n_points)
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-0.15..0.15),
+                rng.random_range(-0.15..0.15),
+                rng.random_range(-0.05..0.35),
+            )
+        })
+        .collect();
+    let sdf = HandSdf::new(&model)?;
+    let mut out = vec![0.0f32; batch * n_points];
+    let cpu = median_secs(args, || sdf.distances_batch(&poses, &points, &mut out).expect("shapes match"));
+
+    let device = Device::Cpu;
+    let hand = TensorHand::new(&model, &device, DType::F32)?;
+    let (rot, trans) = root_tensors(&roots, &device, DType::F32)?;
+    let q = Tensor::from_vec(joints32, (batch, model.dof()), &device)?;
+    let frames = hand.forward(&rot, &trans, &q)?;
+    let flat: Vec<f32> = points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+    let pts = Tensor::from_vec(flat, (1, n_points, 3), &device)?
+        .broadcast_as((batch, n_points, 3))?
+        .contiguous()?;
+    let tensor = median_secs(args, || {
+        hand.sdf(&frames, &pts).expect("shapes match");
+    });
+    let evals = (batch * n_points) as f64;
+    Ok(json!({
+        "bench": "sdf",
+        "batch": batch,
+        "points": n_points,
+        "primitives": sdf.primitive_count(),
+        "threads": rayon::current_num_threads(),
+        "cpu_f32_point_evals_per_sec": evals / cpu,
+        "candle_f32_point_evals_per_sec": evals / tensor,
+    }))
+}

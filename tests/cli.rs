@@ -1,0 +1,135 @@
+//! End-to-end: the real `unidex` binary, as a user or a script runs it.
+
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn unidex(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_unidex")).args(args).output().expect("the unidex binary runs")
+}
+
+/// Runs a command that must succeed and print JSON on stdout.
+fn json(args: &[&str]) -> Value {
+    let out = unidex(args);
+    assert!(out.status.success(), "unidex {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!("unidex {args:?}: stdout is not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout))
+    })
+}
+
+/// Runs a command that must fail; returns what it printed (stdout, then stderr).
+fn failure(args: &[&str]) -> String {
+    let out = unidex(args);
+    assert_eq!(out.status.code(), Some(1), "unidex {args:?} should fail with exit code 1");
+    format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
+#[test]
+fn hand_info_lists_joints_and_actuators() {
+    let v = json(&["hand", "info", "--json"]);
+    let joints = v["joints"].as_array().unwrap();
+    let actuators = v["actuators"].as_array().unwrap();
+    assert_eq!(joints.len(), 22);
+    assert_eq!(actuators.len(), 24);
+    assert_eq!(joints[0]["name"], "FFJ3");
+    assert_eq!(joints[0]["parent"], "palm");
+    assert_eq!(joints[0]["axis"], serde_json::json!([0.0, 1.0, 0.0]));
+    assert_eq!(joints[0]["lower"], -0.349);
+    assert_eq!(joints[3]["mimic"]["joint"], "FFJ1");
+    assert_eq!(actuators[0]["name"], "root_x");
+    assert_eq!(actuators.iter().filter(|a| a["kind"] == "joint").count(), 18);
+    // The human table works too.
+    let out = unidex(&["hand", "info"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("THJ4"));
+}
+
+#[test]
+fn hand_fk_prints_world_poses_and_tips() {
+    let v = json(&["hand", "fk", "--joints", "FFJ2=1.5707963267948966", "--json"]);
+    let ff: Vec<f64> = serde_json::from_value(v["tips"]["ff"].clone()).unwrap();
+    for (got, want) in ff.iter().zip([0.033, -0.096, 0.095]) {
+        assert!((got - want).abs() < 1e-9, "ff tip {ff:?}");
+    }
+    assert_eq!(v["links"]["palm"]["quat"], serde_json::json!([1.0, 0.0, 0.0, 0.0]));
+    assert_eq!(v["links"].as_object().unwrap().len(), 23);
+    // A root pose moves the palm; --coupled derives J0 from J1.
+    let v =
+        json(&["hand", "fk", "--root", "0.1,0,0.2,1,0,0,0", "--joints", "MFJ1=0.5", "--coupled", "--json"]);
+    assert_eq!(v["links"]["palm"]["pos"], serde_json::json!([0.1, 0.0, 0.2]));
+    let q = &v["links"]["mfdistal"]["quat"];
+    let angle = 2.0 * q[1].as_f64().unwrap().atan2(q[0].as_f64().unwrap());
+    assert!((angle - 0.5 * 2.14).abs() < 1e-9, "mfdistal turned by J1 + 1.14·J1, got {angle}");
+}
+
+#[test]
+fn hand_fk_refuses_bad_input() {
+    let e = failure(&["hand", "fk", "--joints", "FFJ9=0.1"]);
+    assert!(e.contains("FFJ9") && e.contains("unknown joint"), "{e}");
+    let e = failure(&["hand", "fk", "--joints", "FFJ3=abc"]);
+    assert!(e.contains("FFJ3"), "{e}");
+    let e = failure(&["hand", "fk", "--root", "0,0,0,0,0,0,0"]);
+    assert!(e.contains("--root"), "{e}");
+}
+
+#[test]
+fn a_broken_user_urdf_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("my_hand.urdf");
+    std::fs::write(&path, r#"<robot name="x"><link name="a"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/></joint></robot>"#).unwrap();
+    let e = failure(&["hand", "info", "--urdf", path.to_str().unwrap()]);
+    assert!(
+        e.contains("my_hand.urdf") && e.contains(r#"joint "j""#) && e.contains(r#"child link "b""#),
+        "{e}"
+    );
+}
+
+#[test]
+fn bench_prints_json_figures() {
+    let v = json(&["bench", "fk", "--batch", "64", "--samples", "1", "--sample-ms", "1", "--threads", "1"]);
+    assert_eq!(v["batch"], 64);
+    assert!(v["cpu_f32_hand_states_per_sec"].as_f64().unwrap() > 0.0);
+    let v = json(&["bench", "sdf", "--batch", "2", "--points", "64", "--samples", "1", "--sample-ms", "1"]);
+    assert!(v["cpu_f32_point_evals_per_sec"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn objects_list_export_import_round_trip() {
+    let list = json(&["objects", "list", "--json"]);
+    let entries = list.as_array().unwrap();
+    let categories: std::collections::BTreeSet<&str> =
+        entries.iter().map(|e| e["category"].as_str().unwrap()).collect();
+    assert!(categories.len() >= 15, "at least 15 procedural categories, got {categories:?}");
+    for key in ["id", "category", "split", "scale"] {
+        assert!(entries.iter().all(|e| !e[key].is_null()), "every entry has {key}");
+    }
+    let held_out = json(&["objects", "list", "--split", "unseen_category", "--json"]);
+    assert!(held_out.as_array().unwrap().iter().all(|e| e["split"] == "unseen_category"));
+    assert!(!held_out.as_array().unwrap().is_empty());
+
+    // Export one object and import it back as a user's mesh folder.
+    let dir = tempfile::tempdir().unwrap();
+    let mugs = dir.path().join("mugs");
+    std::fs::create_dir(&mugs).unwrap();
+    let id = entries.iter().find(|e| e["category"] == "mug").unwrap()["id"].as_str().unwrap().to_owned();
+    let out = mugs.join("mine.obj");
+    let status = unidex(&["objects", "export", &id, "--out", out.to_str().unwrap()]);
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let report = json(&["objects", "import", dir.path().to_str().unwrap(), "--json"]);
+    assert_eq!(report["files"], 1, "{report}");
+    let manifest = dir.path().join("manifest.json");
+    let imported = json(&["objects", "list", "--manifest", manifest.to_str().unwrap(), "--json"]);
+    let imported = imported.as_array().unwrap();
+    assert_eq!(imported.len(), 5, "one object at the five scales");
+    assert!(imported.iter().all(|e| e["category"] == "mugs"));
+
+    // A broken mesh is refused with its file named, and no manifest is written.
+    let bad = tempfile::tempdir().unwrap();
+    std::fs::create_dir(bad.path().join("junk")).unwrap();
+    std::fs::write(bad.path().join("junk/empty.obj"), "v 0 0 0\nv 1 0 0\n").unwrap();
+    let e = failure(&["objects", "import", bad.path().to_str().unwrap()]);
+    assert!(e.contains("empty.obj"), "{e}");
+    assert!(!bad.path().join("manifest.json").exists());
+    let e = failure(&["objects", "export", "no-such-object", "--out", "/tmp/x.obj"]);
+    assert!(e.contains("no-such-object"), "{e}");
+}

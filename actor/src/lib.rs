@@ -3,6 +3,9 @@
 //! The stateless worker of the design card: holds N rapier tabletop environments, pulls the
 //! newest policy weights, asks the proposer for goals, steps and publishes rollout chunks.
 //!
-//! Not built yet: the environment lands with the tabletop-environment issue and the zenoh
-//! worker with the actor–learner issue. The crate exists now so the workspace has the layout
-//! every later change fills in.
+//! - [`sim`]: the physics of one tabletop world (table, object, hand) on rapier.
+//! - [`env`]: the grasping task on top of it: episodes, observations, rewards, N in parallel.
+#![deny(missing_docs)]
+
+pub mod env;
+pub mod sim;

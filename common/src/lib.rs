@@ -8,8 +8,10 @@
 //! - [`objects`]: the object library — procedural categories, mesh import, canonicalisation,
 //!   convex decomposition, surface point clouds, splits and manifests.
 //! - [`glam_bridge`]: the one place where nalgebra values meet parry/rapier's glam types.
+//! - [`env`]: what the grasping environment means: observation layout, reward, goals.
 #![deny(missing_docs)]
 
+pub mod env;
 pub mod glam_bridge;
 pub mod hand;
 pub mod objects;

@@ -24,6 +24,9 @@ enum Command {
     /// Inspect the hand model: joints, actuators, forward kinematics.
     #[command(subcommand)]
     Hand(cmd::hand::HandCommand),
+    /// The grasping environment: speed figures and policy rollouts.
+    #[command(subcommand)]
+    Env(cmd::env::EnvCommand),
     /// The object library: list, export, import meshes.
     #[command(subcommand)]
     Objects(cmd::objects::ObjectsCommand),
@@ -38,6 +41,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Hand(c) => cmd::hand::run(c),
         Command::Objects(c) => cmd::objects::run(c),
+        Command::Env(c) => cmd::env::run(c),
         Command::Bench(c) => cmd::bench::run(c),
     };
     match result {

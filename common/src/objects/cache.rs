@@ -52,6 +52,19 @@ impl DecompositionCache {
         Self { dir: dir.into() }
     }
 
+    /// The per-user cache: `$UNIDEX_CACHE/decomposition`, else
+    /// `$XDG_CACHE_HOME/unidex/decomposition`, else `~/.cache/unidex/decomposition`, else
+    /// `.unidex-cache/decomposition` in the working directory.
+    #[must_use]
+    pub fn user_default() -> Self {
+        let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+        let root = env("UNIDEX_CACHE")
+            .or_else(|| env("XDG_CACHE_HOME").map(|d| d.join("unidex")))
+            .or_else(|| env("HOME").map(|d| d.join(".cache").join("unidex")))
+            .unwrap_or_else(|| PathBuf::from(".unidex-cache"));
+        Self::new(root.join("decomposition"))
+    }
+
     /// The cache directory.
     #[must_use]
     pub fn dir(&self) -> &Path {

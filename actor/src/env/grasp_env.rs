@@ -1,0 +1,511 @@
+//! One grasping environment: reset (object dropped and settled, hand above it), step
+//! (action → physics → observation, reward, episode end), with its episode statistics.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use unidex_common::env::{Goal, ObsField, RewardInputs, RewardTerms, reward_terms};
+
+use super::canonical::YawFrame;
+use super::object_pool::ObjectPool;
+use super::{EnvError, EnvParams, HandSetup};
+use crate::sim::{SimError, SimState, Tabletop, TopDownSqueeze};
+
+/// What one step of one environment produced.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepOutcome {
+    /// The step's reward r.
+    pub reward: f32,
+    /// Its terms.
+    pub terms: RewardTerms,
+    /// The episode ended at its time limit (or its world failed): bootstrap from the final
+    /// observation.
+    pub truncated: bool,
+    /// Statistics of the episode that just ended, if one did.
+    pub episode: Option<EpisodeStats>,
+}
+
+/// Summary of one finished episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct EpisodeStats {
+    /// Sum of rewards.
+    pub episode_return: f32,
+    /// Sum of each reward term.
+    pub terms: RewardTerms,
+    /// Control steps taken.
+    pub length: u32,
+    /// The object ended within the success distance of its target (§C.3.2).
+    pub success: bool,
+    /// Final object–target distance (m).
+    pub final_distance: f32,
+    /// The episode was cut short because the physics went non-finite.
+    pub sim_failure: bool,
+}
+
+/// Counters of bad input an environment absorbed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct EnvCounters {
+    /// Action values that were NaN or infinite (replaced by 0).
+    pub non_finite_actions: u64,
+    /// Action values outside [−1, 1] (clamped).
+    pub clamped_actions: u64,
+    /// Steps whose physics went non-finite (rolled back, episode ended).
+    pub sim_failures: u64,
+}
+
+/// One environment. Holds its own seeded generator: the same seed and the same actions give a
+/// bit-identical trajectory.
+pub struct GraspEnv {
+    hand: Arc<HandSetup>,
+    pool: Arc<ObjectPool>,
+    params: Arc<EnvParams>,
+    rng: ChaCha8Rng,
+    world: Option<(usize, Tabletop)>,
+    goal_override: Option<Goal>,
+    episode: Episode,
+    state: SimState,
+    counters: EnvCounters,
+    scratch: Scratch,
+}
+
+/// Per-episode values.
+#[derive(Clone, Debug, Default)]
+struct Episode {
+    object: usize,
+    step: u32,
+    target: Point3<f32>,
+    goal: Option<Goal>,
+    goal_links: Vec<Point3<f32>>,
+    yaw: Option<YawFrame>,
+    stats: EpisodeStats,
+    prev_action: Vec<f32>,
+    prev_tips: Vec<Isometry3<f32>>,
+    tip_vel: Vec<(Vector3<f32>, Vector3<f32>)>,
+}
+
+/// Buffers reused every step.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    action: Vec<f32>,
+    fingers: Vec<f32>,
+    poses: Vec<Isometry3<f32>>,
+    tips: Vec<Point3<f32>>,
+    links_in_object: Vec<Point3<f32>>,
+    efforts: Vec<f32>,
+}
+
+impl GraspEnv {
+    /// A new environment; the world is built at the first [`GraspEnv::reset`]. `stream`
+    /// separates environments sharing `params.seed`.
+    pub fn new(hand: Arc<HandSetup>, pool: Arc<ObjectPool>, params: Arc<EnvParams>, stream: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+        rng.set_stream(stream);
+        let links = hand.model.links.len();
+        let scratch = Scratch {
+            action: vec![0.0; hand.action_len()],
+            fingers: vec![0.0; hand.actuation.finger_count()],
+            poses: vec![Isometry3::identity(); links],
+            efforts: vec![0.0; 6 + hand.model.dof()],
+            ..Scratch::default()
+        };
+        Self {
+            hand,
+            pool,
+            params,
+            rng,
+            world: None,
+            goal_override: None,
+            episode: Episode::default(),
+            state: SimState::default(),
+            counters: EnvCounters::default(),
+            scratch,
+        }
+    }
+
+    /// Use this goal for every following episode instead of the default top grasp.
+    pub fn set_goal(&mut self, goal: Option<Goal>) {
+        self.goal_override = goal;
+    }
+
+    /// Starts a new episode: a random object of the pool in a random orientation, dropped and
+    /// settled (not counted as steps), the hand above it, palm down, at a random yaw.
+    pub fn reset(&mut self) -> Result<(), EnvError> {
+        let index = self.rng.random_range(0..self.pool.len());
+        let object = Arc::clone(self.pool.get(index));
+        // A fresh world per episode: rapier's contact and solver caches carry history, and an
+        // episode must depend only on its seed and its actions (replay re-simulates it).
+        let world = Tabletop::new(&self.hand.model, &object.prepared.pieces, &self.params.sim)
+            .map_err(|e| EnvError::Sim { object: object.prepared.id.clone(), source: e })?;
+        self.world = Some((index, world));
+        let rotation = random_rotation(&mut self.rng);
+        let (low, high) = object
+            .prepared
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| (rotation * v).z)
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), z| (lo.min(z), hi.max(z)));
+        let object_pose =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, self.params.drop_height - low), rotation);
+        // Settle first, with the hand well out of the way; then place it over the object.
+        let parked = Isometry3::translation(0.0, 0.0, self.params.drop_height - low + high + 0.5);
+        let zeros = vec![0.0; self.hand.model.dof()];
+        let (_, world) = self.world.as_mut().expect("built above");
+        let sim_error = |e| EnvError::Sim { object: object.prepared.id.clone(), source: e };
+        world.place(&object_pose, &parked, &zeros).map_err(sim_error)?;
+        world.settle(self.params.settle_max_steps).map_err(sim_error)?;
+        world.state(&mut self.state);
+        let settled = self.state.object;
+        let start = Point3::from(settled.translation.vector);
+        let world_vertices: Vec<Point3<f32>> =
+            object.prepared.mesh.vertices.iter().map(|v| settled * v).collect();
+        let across = grasp_heading(&world_vertices, &start, self.rng.random_bool(0.5));
+        let goal = match &self.goal_override {
+            Some(goal) => goal.clone(),
+            None => {
+                let grasp = &self.params.default_goal;
+                let top = world_vertices.iter().map(|v| v.z).fold(f32::NEG_INFINITY, f32::max);
+                // Reach so the far edge lies under the fingers' first joints.
+                let half_width =
+                    world_vertices.iter().map(|v| (v - start).xy().dot(&across.xy())).fold(0.0, f32::max);
+                let squeeze = TopDownSqueeze {
+                    reach: (grasp.reach_to_far_edge - half_width).max(grasp.min_reach),
+                    ..grasp.squeeze.clone()
+                };
+                let yaw = across.y.atan2(across.x);
+                let root = yawed(&squeeze.root_pose(&start, top), yaw, &settled);
+                let fingers = squeeze.closed_fingers(&self.hand.actuation).map_err(sim_error)?;
+                let mut joints = vec![0.0; self.hand.model.dof()];
+                self.hand.actuation.expand(&fingers, &mut joints)?;
+                Goal { root_in_object: settled.inverse() * root, joints }
+            }
+        };
+        // The hand starts straight above its goal, its joints at zero.
+        let goal_root = settled * goal.root_in_object;
+        let start_root = Isometry3::from_parts(
+            (goal_root.translation.vector + Vector3::new(0.0, 0.0, self.params.hand_clearance)).into(),
+            goal_root.rotation,
+        );
+        let (_, world) = self.world.as_mut().expect("built above");
+        world.place(&settled, &start_root, &zeros).map_err(sim_error)?;
+        world.state(&mut self.state);
+        self.hand.link_poses(&goal.root_in_object, &goal.joints, &mut self.scratch.poses);
+        let goal_links = self.scratch.poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
+        let yaw = if self.params.canonicalize {
+            YawFrame::new(&self.state.object, &(self.state.object * goal.root_in_object))
+        } else {
+            YawFrame::identity()
+        };
+        self.episode = Episode {
+            object: index,
+            step: 0,
+            target: start + Vector3::new(0.0, 0.0, self.params.lift_height),
+            goal: Some(goal),
+            goal_links,
+            yaw: Some(yaw),
+            stats: EpisodeStats::default(),
+            prev_action: vec![0.0; self.hand.action_len()],
+            prev_tips: Vec::new(),
+            tip_vel: vec![(Vector3::zeros(), Vector3::zeros()); self.hand.tip_links.len()],
+        };
+        self.refresh_tips(true);
+        Ok(())
+    }
+
+    /// One control step with `action` (one value per actuator, in [−1, 1], canonical frame).
+    /// Bad values are replaced or clamped and counted. At the time limit the outcome carries
+    /// the episode's statistics; call [`GraspEnv::reset`] before the next step.
+    pub fn step(&mut self, action: &[f32]) -> Result<StepOutcome, EnvError> {
+        let hand = Arc::clone(&self.hand);
+        if action.len() != hand.action_len() {
+            return Err(EnvError::ActionLength { expected: hand.action_len(), got: action.len() });
+        }
+        let Some((_, world)) = self.world.as_mut() else { return Err(EnvError::NotReset) };
+        let yaw = self.episode.yaw.unwrap_or_else(YawFrame::identity);
+        for (dst, &a) in self.scratch.action.iter_mut().zip(action) {
+            *dst = if !a.is_finite() {
+                self.counters.non_finite_actions += 1;
+                0.0
+            } else if a.abs() > 1.0 {
+                self.counters.clamped_actions += 1;
+                a.clamp(-1.0, 1.0)
+            } else {
+                a
+            };
+        }
+        let a = &self.scratch.action;
+        let t = yaw.to_world(&Vector3::new(a[0], a[1], a[2]));
+        let r = yaw.to_world(&Vector3::new(a[3], a[4], a[5]));
+        let root = [t.x, t.y, t.z, r.x, r.y, r.z];
+        hand.finger_targets(&a[6..], &mut self.scratch.fingers);
+        let failed = match world.step(&root, &self.scratch.fingers) {
+            Ok(()) => false,
+            Err(SimError::NonFiniteState { bodies }) => {
+                self.counters.sim_failures += 1;
+                tracing::warn!(bodies, object = %self.pool.get(self.episode.object).prepared.id, "physics went non-finite; rolled back, ending the episode");
+                true
+            }
+            Err(e) => {
+                return Err(EnvError::Sim {
+                    object: self.pool.get(self.episode.object).prepared.id.clone(),
+                    source: e,
+                });
+            }
+        };
+        world.state(&mut self.state);
+        self.episode.prev_action.copy_from_slice(&self.scratch.action);
+        self.refresh_tips(false);
+
+        let terms = self.reward();
+        let reward = terms.total();
+        let ep = &mut self.episode;
+        ep.step += 1;
+        ep.stats.episode_return += reward;
+        for (sum, v) in [
+            &mut ep.stats.terms.goal,
+            &mut ep.stats.terms.reach,
+            &mut ep.stats.terms.lift,
+            &mut ep.stats.terms.moving,
+        ]
+        .into_iter()
+        .zip(terms.values())
+        {
+            *sum += v;
+        }
+        let distance = (Point3::from(self.state.object.translation.vector) - ep.target).norm();
+        let ended = failed || ep.step >= self.params.episode_steps;
+        let episode = ended.then(|| EpisodeStats {
+            length: ep.step,
+            success: !failed && distance < self.params.success_distance,
+            final_distance: distance,
+            sim_failure: failed,
+            ..ep.stats
+        });
+        Ok(StepOutcome { reward, terms, truncated: ended, episode })
+    }
+
+    /// Writes the current observation (length [`HandSetup::layout`]`.len()`) into `out`.
+    pub fn observe(&mut self, out: &mut [f32]) {
+        self.observe_state(out);
+        let cloud = &self.pool.get(self.episode.object).prepared.cloud;
+        let range = self.hand.layout.range(ObsField::PointCloud);
+        for (o, v) in out[range].iter_mut().zip(cloud.points.iter().flat_map(|p| [p.x, p.y, p.z])) {
+            *o = v;
+        }
+    }
+
+    /// Writes every field but the point cloud, which is fixed for an episode: a buffer that
+    /// got the full [`GraspEnv::observe`] after the reset needs only this each step.
+    pub fn observe_state(&mut self, out: &mut [f32]) {
+        let layout = &self.hand.layout;
+        debug_assert_eq!(out.len(), layout.len());
+        let yaw = self.episode.yaw.unwrap_or_else(YawFrame::identity);
+        let s = &self.state;
+        let mut put = |field: ObsField, values: &mut dyn Iterator<Item = f32>| {
+            for (o, v) in out[layout.range(field)].iter_mut().zip(values) {
+                *o = v;
+            }
+        };
+        put(ObsField::JointPos, &mut s.joints.iter().copied());
+        put(ObsField::JointVel, &mut s.joint_vel.iter().copied());
+        // Root efforts are world-frame vectors: canonicalise them like every world quantity;
+        // of the joints, the actuated ones (the coupled J0 have no motor of their own).
+        let e = &mut self.scratch.efforts;
+        if let Some((_, world)) = &self.world {
+            world.joint_efforts(e);
+        }
+        let (f, m) =
+            (yaw.vector(&Vector3::new(e[0], e[1], e[2])), yaw.vector(&Vector3::new(e[3], e[4], e[5])));
+        let fingers = self.hand.actuation.finger_joints().iter().map(|&j| e[6 + j]);
+        let mut dof_force = [f.x, f.y, f.z, m.x, m.y, m.z].into_iter().chain(fingers);
+        put(ObsField::DofForce, &mut dof_force);
+        let tips: Vec<Isometry3<f32>> = self.episode.prev_tips.iter().map(|p| yaw.pose(p)).collect();
+        put(
+            ObsField::FingertipPos,
+            &mut tips.iter().flat_map(|p| p.translation.vector.into_iter().copied().collect::<Vec<_>>()),
+        );
+        put(ObsField::FingertipRot, &mut tips.iter().flat_map(|p| quat(&p.rotation)));
+        put(
+            ObsField::FingertipLinVel,
+            &mut self.episode.tip_vel.iter().flat_map(|(v, _)| xyz(&yaw.vector(v))),
+        );
+        put(
+            ObsField::FingertipAngVel,
+            &mut self.episode.tip_vel.iter().flat_map(|(_, w)| xyz(&yaw.vector(w))),
+        );
+        // Contact force on each distal link; its torque taken about the link origin as if it
+        // acted at the fingertip (the pad is where fingertips touch).
+        let wrenches: Vec<(Vector3<f32>, Vector3<f32>)> = self
+            .hand
+            .tip_links
+            .iter()
+            .zip(&self.episode.prev_tips)
+            .map(|(&l, tip)| {
+                let f = self.world.as_ref().map_or(Vector3::zeros(), |(_, w)| w.contact_force(l));
+                let lever = tip.translation.vector - self.scratch.poses[l].translation.vector;
+                (f, lever.cross(&f))
+            })
+            .collect();
+        put(ObsField::FingertipForce, &mut wrenches.iter().flat_map(|(f, _)| xyz(&yaw.vector(f))));
+        put(ObsField::FingertipTorque, &mut wrenches.iter().flat_map(|(_, t)| xyz(&yaw.vector(t))));
+        let root = yaw.pose(&s.root);
+        put(ObsField::RootPos, &mut xyz(&root.translation.vector).into_iter());
+        put(ObsField::RootRot, &mut matrix(&root.rotation).into_iter());
+        put(ObsField::PrevAction, &mut self.episode.prev_action.iter().copied());
+        let object = yaw.pose(&s.object);
+        put(ObsField::ObjectPos, &mut xyz(&object.translation.vector).into_iter());
+        put(ObsField::ObjectRot, &mut quat(&object.rotation).into_iter());
+        put(ObsField::ObjectLinVel, &mut xyz(&yaw.vector(&s.object_linvel)).into_iter());
+        put(ObsField::ObjectAngVel, &mut xyz(&yaw.vector(&s.object_angvel)).into_iter());
+        if let Some(goal) = &self.episode.goal {
+            put(ObsField::GoalRootPos, &mut xyz(&goal.root_in_object.translation.vector).into_iter());
+            put(ObsField::GoalRootRot, &mut matrix(&goal.root_in_object.rotation).into_iter());
+            put(ObsField::GoalJoints, &mut goal.joints.iter().copied());
+        }
+    }
+
+    /// The simulator state after the last reset or step.
+    pub fn state(&self) -> &SimState {
+        &self.state
+    }
+
+    /// The current episode's goal.
+    pub fn goal(&self) -> Option<&Goal> {
+        self.episode.goal.as_ref()
+    }
+
+    /// Control steps taken in the current episode.
+    pub fn episode_step(&self) -> u32 {
+        self.episode.step
+    }
+
+    /// The current object's id.
+    pub fn object_id(&self) -> &str {
+        &self.pool.get(self.episode.object).prepared.id
+    }
+
+    /// Bad input absorbed so far.
+    pub fn counters(&self) -> EnvCounters {
+        self.counters
+    }
+
+    /// The world frame → canonical frame rotation of this episode.
+    pub fn yaw_frame(&self) -> YawFrame {
+        self.episode.yaw.unwrap_or_else(YawFrame::identity)
+    }
+
+    /// The object's target position (world).
+    pub fn target(&self) -> Point3<f32> {
+        self.episode.target
+    }
+
+    /// Recomputes fingertip poses (and their velocities by finite difference).
+    fn refresh_tips(&mut self, reset: bool) {
+        let hand = &self.hand;
+        hand.link_poses(&self.state.root, &self.state.joints, &mut self.scratch.poses);
+        let tips: Vec<Isometry3<f32>> = hand
+            .points
+            .fingertips
+            .iter()
+            .map(|p| {
+                let pose = self.scratch.poses[p.link];
+                Isometry3::from_parts(
+                    (pose * nalgebra::convert::<_, Point3<f32>>(p.pos)).coords.into(),
+                    pose.rotation,
+                )
+            })
+            .collect();
+        let dt = self.params.sim.control_dt();
+        self.episode.tip_vel = if reset || self.episode.prev_tips.len() != tips.len() {
+            vec![(Vector3::zeros(), Vector3::zeros()); tips.len()]
+        } else {
+            tips.iter()
+                .zip(&self.episode.prev_tips)
+                .map(|(now, before)| {
+                    let v = (now.translation.vector - before.translation.vector) / dt;
+                    let w = (now.rotation * before.rotation.inverse()).scaled_axis() / dt;
+                    (v, w)
+                })
+                .collect()
+        };
+        self.scratch.tips.clear();
+        self.scratch.tips.extend(tips.iter().map(|t| Point3::from(t.translation.vector)));
+        self.episode.prev_tips = tips;
+    }
+
+    fn reward(&mut self) -> RewardTerms {
+        let s = &self.state;
+        let to_object = s.object.inverse();
+        self.scratch.links_in_object.clear();
+        self.scratch
+            .links_in_object
+            .extend(self.scratch.poses.iter().map(|p| to_object * Point3::from(p.translation.vector)));
+        let goal = self.episode.goal.as_ref().expect("reset sets a goal");
+        let inputs = RewardInputs {
+            joints: &s.joints,
+            goal_joints: &goal.joints,
+            root_in_object: to_object * s.root,
+            goal_root_in_object: goal.root_in_object,
+            links_in_object: &self.scratch.links_in_object,
+            goal_links_in_object: &self.episode.goal_links,
+            fingertips: &self.scratch.tips,
+            object: Point3::from(s.object.translation.vector),
+            target: self.episode.target,
+            root_force_z: self.episode.prev_action[2],
+        };
+        reward_terms(&inputs, &self.params.reward)
+    }
+}
+
+/// The horizontal direction across the object's narrower side (the minor axis of its
+/// footprint), one of its two senses: the default grasp closes the hand along it.
+fn grasp_heading(vertices: &[Point3<f32>], center: &Point3<f32>, flip: bool) -> Vector3<f32> {
+    let n = vertices.len().max(1) as f32;
+    let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+    for v in vertices {
+        let d = v - center;
+        (xx, xy, yy) = (xx + d.x * d.x / n, xy + d.x * d.y / n, yy + d.y * d.y / n);
+    }
+    let eig = nalgebra::Matrix2::new(xx, xy, xy, yy).symmetric_eigen();
+    let minor = eig.eigenvectors.column(eig.eigenvalues.imin()).into_owned();
+    let s = if flip { -1.0 } else { 1.0 };
+    Vector3::new(s * minor.x, s * minor.y, 0.0)
+}
+
+/// `pose` turned by `yaw` about the vertical axis through `about`'s origin.
+fn yawed(pose: &Isometry3<f32>, yaw: f32, about: &Isometry3<f32>) -> Isometry3<f32> {
+    let c = Translation3::from(about.translation.vector);
+    c * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * c.inverse() * pose
+}
+
+/// A uniformly random rotation (Shoemake's method).
+fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f32> {
+    let (u1, u2, u3): (f32, f32, f32) = (rng.random(), rng.random(), rng.random());
+    let tau = std::f32::consts::TAU;
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    UnitQuaternion::from_quaternion(Quaternion::new(
+        b * (tau * u3).cos(),
+        a * (tau * u2).sin(),
+        a * (tau * u2).cos(),
+        b * (tau * u3).sin(),
+    ))
+}
+
+fn xyz(v: &Vector3<f32>) -> [f32; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// (w, x, y, z) with w ≥ 0, so one rotation has one encoding.
+fn quat(q: &UnitQuaternion<f32>) -> [f32; 4] {
+    let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+    [s * q.w, s * q.i, s * q.j, s * q.k]
+}
+
+/// Row-major rotation matrix.
+fn matrix(q: &UnitQuaternion<f32>) -> [f32; 9] {
+    let m = q.to_rotation_matrix();
+    let m = m.matrix();
+    [m[(0, 0)], m[(0, 1)], m[(0, 2)], m[(1, 0)], m[(1, 1)], m[(1, 2)], m[(2, 0)], m[(2, 1)], m[(2, 2)]]
+}

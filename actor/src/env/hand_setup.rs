@@ -1,0 +1,76 @@
+//! Everything about the hand an environment needs, built once per process and shared.
+
+use nalgebra::Isometry3;
+use unidex_common::env::{ObsConfig, ObsLayout};
+use unidex_common::hand::{Actuation, HandModel, HandPoints, Kinematics};
+
+use super::EnvError;
+
+/// The hand model with its actuation, kinematics, points and the observation layout.
+#[derive(Clone, Debug)]
+pub struct HandSetup {
+    /// The hand.
+    pub model: HandModel,
+    /// Its 24 actuators and the coupling.
+    pub actuation: Actuation,
+    /// Forward kinematics for fingertips and link origins.
+    pub kinematics: Kinematics<f32>,
+    /// Fingertips and other point sets.
+    pub points: HandPoints,
+    /// The link each fingertip is on (distal links), for orientations and contact wrenches.
+    pub tip_links: Vec<usize>,
+    /// The observation layout for this hand.
+    pub layout: ObsLayout,
+    /// Range (rad) of each finger actuator's joint, in actuator order.
+    pub finger_ranges: Vec<(f32, f32)>,
+}
+
+impl HandSetup {
+    /// The bundled ShadowHand with the given observation config.
+    pub fn shadow_hand(obs: &ObsConfig) -> Result<Self, EnvError> {
+        let model = HandModel::shadow_hand();
+        let points = HandPoints::shadow_hand(&model)?;
+        Self::new(model, points, obs)
+    }
+
+    /// Any hand with fingertips.
+    pub fn new(model: HandModel, points: HandPoints, obs: &ObsConfig) -> Result<Self, EnvError> {
+        if points.fingertips.is_empty() {
+            return Err(EnvError::NoFingertips);
+        }
+        let actuation = Actuation::new(&model);
+        let finger_ranges = actuation
+            .finger_joints()
+            .iter()
+            .map(|&j| (model.joints[j].lower as f32, model.joints[j].upper as f32))
+            .collect();
+        let layout = ObsLayout::new(model.dof(), actuation.len(), points.fingertips.len(), obs);
+        Ok(Self {
+            kinematics: Kinematics::new(&model),
+            tip_links: points.fingertips.iter().map(|p| p.link).collect(),
+            actuation,
+            points,
+            layout,
+            finger_ranges,
+            model,
+        })
+    }
+
+    /// Number of actuators (the action length).
+    pub fn action_len(&self) -> usize {
+        self.actuation.len()
+    }
+
+    /// Finger position targets (rad) from finger actions in [−1, 1]: the actuator range mapped
+    /// linearly, −1 → lower limit, 1 → upper limit.
+    pub fn finger_targets(&self, actions: &[f32], out: &mut [f32]) {
+        for ((o, &a), &(lo, hi)) in out.iter_mut().zip(actions).zip(&self.finger_ranges) {
+            *o = lo + (a + 1.0) * 0.5 * (hi - lo);
+        }
+    }
+
+    /// World poses of every link for a root pose and joint values.
+    pub fn link_poses(&self, root: &Isometry3<f32>, joints: &[f32], out: &mut [Isometry3<f32>]) {
+        self.kinematics.forward(root, joints, out).expect("the simulator reports one value per joint");
+    }
+}

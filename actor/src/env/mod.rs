@@ -1,0 +1,34 @@
+//! The grasping environment of §B.2 / §C.1 on top of [`crate::sim`]: episodes, observations,
+//! rewards and state canonicalisation, one at a time or N in parallel.
+//!
+//! | file | concept |
+//! |---|---|
+//! | `params.rs` | [`EnvParams`]: the task's numbers |
+//! | `hand_setup.rs` | [`HandSetup`]: hand, actuation, kinematics, observation layout |
+//! | `object_pool.rs` | [`ObjectPool`]: the prepared objects resets draw from |
+//! | `canonical.rs` | [`YawFrame`]: state canonicalisation about z |
+//! | `grasp_env.rs` | [`GraspEnv`]: one environment's reset and step |
+//! | `vec_env.rs` | [`VecEnv`]: N environments, flat arrays, auto-reset |
+//! | `scripted.rs` | [`ScriptedGrasp`]: approach, close, lift — the proof the physics can grasp |
+//! | `error.rs` | [`EnvError`] |
+//!
+//! The observation layout and reward definitions themselves live in `unidex_common::env`, so
+//! the learner reads the same definitions the actors write.
+
+mod canonical;
+mod error;
+mod grasp_env;
+mod hand_setup;
+mod object_pool;
+mod params;
+mod scripted;
+mod vec_env;
+
+pub use canonical::YawFrame;
+pub use error::EnvError;
+pub use grasp_env::{EnvCounters, EpisodeStats, GraspEnv, StepOutcome};
+pub use hand_setup::HandSetup;
+pub use object_pool::{ObjectPool, PoolObject};
+pub use params::{DefaultGoal, EnvParams};
+pub use scripted::ScriptedGrasp;
+pub use vec_env::VecEnv;

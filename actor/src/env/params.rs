@@ -1,0 +1,98 @@
+//! [`EnvParams`]: every number of the grasping task, in one `Default + serde` value.
+
+use serde::{Deserialize, Serialize};
+use unidex_common::env::{ObsConfig, RewardParams};
+
+use crate::sim::{SimParams, TopDownSqueeze};
+
+/// Parameters of the grasping environment (§B.2, §C.1). Lengths in metres.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvParams {
+    /// The physics. Default: [`SimParams::default`] with hand and object friction 1.5.
+    pub sim: SimParams,
+    /// Reward weights and thresholds (Table 3).
+    pub reward: RewardParams,
+    /// Which optional observation parts exist.
+    pub obs: ObsConfig,
+    /// Control steps per episode. Default 200 (Table 3).
+    pub episode_steps: u32,
+    /// The target is this far above the object's settled position. Default 0.3 (§C.3.2).
+    pub lift_height: f32,
+    /// Success: the object within this distance of the target at the last step. Default 0.05.
+    pub success_distance: f32,
+    /// The object is dropped from this far above the table (its lowest point). Default 0.01.
+    pub drop_height: f32,
+    /// Physics steps allowed for the object to settle at reset (not counted as episode
+    /// steps). Default 600 (5 s).
+    pub settle_max_steps: usize,
+    /// The hand starts this far straight above its goal pose. Default 0.1.
+    pub hand_clearance: f32,
+    /// The default goal when none is given.
+    pub default_goal: DefaultGoal,
+    /// Canonicalise observations about z so the object–goal yaw is zero (§B.2). Default true.
+    pub canonicalize: bool,
+    /// Seed of all randomness (object choice, orientation, hand yaw). Default 0.
+    pub seed: u64,
+}
+
+impl Default for EnvParams {
+    fn default() -> Self {
+        Self {
+            // Grasping friction of the task: μ = 1.5 on the hand and the object (the table keeps
+            // the simulator's); at μ = 1 the scripted grasp holds cylinders a third as often.
+            sim: SimParams { hand_friction: 1.5, object_friction: 1.5, ..SimParams::default() },
+            reward: RewardParams::default(),
+            obs: ObsConfig::default(),
+            episode_steps: 200,
+            lift_height: 0.3,
+            success_distance: 0.05,
+            drop_height: 0.01,
+            settle_max_steps: 600,
+            hand_clearance: 0.1,
+            default_goal: DefaultGoal::default(),
+            canonicalize: true,
+            seed: 0,
+        }
+    }
+}
+
+/// The goal an episode gets when none is given: the top-down squeeze of
+/// [`TopDownSqueeze`] over the settled object, the hand closing across the object's narrower
+/// horizontal side (in one of its two senses, at random).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DefaultGoal {
+    /// Finger flexion, thumb targets and root height of the squeeze (its `reach` is set per
+    /// object from the two fields below).
+    pub squeeze: TopDownSqueeze,
+    /// Distance from the hand root to the object's far edge along the fingers (m): the edge
+    /// then lies under the proximal phalanges. Default 0.14.
+    pub reach_to_far_edge: f32,
+    /// The smallest reach (m), for wide objects. Default 0.06.
+    pub min_reach: f32,
+}
+
+impl Default for DefaultGoal {
+    fn default() -> Self {
+        // The thumb swings further into opposition than the squeeze's own default: measured
+        // on the bundled boxes and cylinders with `unidex env rollout --policy scripted`.
+        let squeeze = TopDownSqueeze { thumb: [1.0, 1.0, 0.1, 0.3, -0.5], ..TopDownSqueeze::default() };
+        Self { squeeze, reach_to_far_edge: 0.14, min_reach: 0.06 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn documented_defaults_hold() {
+        let p = EnvParams::default();
+        assert_eq!((p.episode_steps, p.lift_height, p.success_distance), (200, 0.3, 0.05));
+        assert_eq!((p.drop_height, p.settle_max_steps, p.hand_clearance), (0.01, 600, 0.1));
+        assert!(p.canonicalize);
+        assert_eq!(p.seed, 0);
+        assert_eq!((p.default_goal.reach_to_far_edge, p.default_goal.min_reach), (0.14, 0.06));
+    }
+}

@@ -1,0 +1,157 @@
+//! N environments stepped in parallel (rayon), with flat f32 arrays for everything a learner
+//! reads, and automatic reset at the end of each episode.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use super::grasp_env::{EnvCounters, EpisodeStats, GraspEnv};
+use super::object_pool::ObjectPool;
+use super::{EnvError, EnvParams, HandSetup};
+
+/// A vector of environments. After [`VecEnv::step`], row `i` of each array belongs to env `i`.
+pub struct VecEnv {
+    envs: Vec<GraspEnv>,
+    hand: Arc<HandSetup>,
+    /// N × obs_len observations (after auto-reset: the new episode's first observation).
+    observations: Vec<f32>,
+    /// N × obs_len: for envs whose episode just ended, the observation it ended in (to
+    /// bootstrap from); stale elsewhere.
+    final_observations: Vec<f32>,
+    /// N rewards of the last step.
+    rewards: Vec<f32>,
+    /// N × 4 reward terms of the last step (goal, reach, lift, move).
+    reward_terms: Vec<f32>,
+    /// N flags: the episode ended at the last step (time limit or world failure).
+    truncated: Vec<bool>,
+    /// Episodes finished since the last [`VecEnv::drain_episodes`].
+    finished: Vec<EpisodeStats>,
+}
+
+impl VecEnv {
+    /// `n` environments over `pool`, env `i` seeded with `(params.seed, stream i)`, all reset.
+    pub fn new(
+        n: usize,
+        hand: Arc<HandSetup>,
+        pool: Arc<ObjectPool>,
+        params: EnvParams,
+    ) -> Result<Self, EnvError> {
+        let params = Arc::new(params);
+        let mut envs: Vec<GraspEnv> = (0..n)
+            .map(|i| GraspEnv::new(Arc::clone(&hand), Arc::clone(&pool), Arc::clone(&params), i as u64))
+            .collect();
+        let obs_len = hand.layout.len();
+        let mut observations = vec![0.0; n * obs_len];
+        envs.par_iter_mut().zip(observations.par_chunks_mut(obs_len.max(1))).try_for_each(|(env, obs)| {
+            env.reset()?;
+            env.observe(obs);
+            Ok::<_, EnvError>(())
+        })?;
+        Ok(Self {
+            envs,
+            hand,
+            final_observations: observations.clone(),
+            observations,
+            rewards: vec![0.0; n],
+            reward_terms: vec![0.0; n * 4],
+            truncated: vec![false; n],
+            finished: Vec::new(),
+        })
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    /// The hand (and so the observation layout and action length).
+    pub fn hand(&self) -> &HandSetup {
+        &self.hand
+    }
+
+    /// Steps every environment with its row of `actions` (N × actuators), in parallel.
+    pub fn step(&mut self, actions: &[f32]) -> Result<(), EnvError> {
+        let a_len = self.hand.action_len();
+        let o_len = self.hand.layout.len();
+        if actions.len() != self.envs.len() * a_len {
+            return Err(EnvError::ActionLength { expected: self.envs.len() * a_len, got: actions.len() });
+        }
+        let finished: Vec<Option<EpisodeStats>> = self
+            .envs
+            .par_iter_mut()
+            .zip(actions.par_chunks(a_len))
+            .zip(self.observations.par_chunks_mut(o_len))
+            .zip(self.final_observations.par_chunks_mut(o_len))
+            .zip(self.rewards.par_iter_mut())
+            .zip(self.reward_terms.par_chunks_mut(4))
+            .zip(self.truncated.par_iter_mut())
+            .map(|((((((env, action), obs), final_obs), reward), terms), truncated)| {
+                let out = env.step(action)?;
+                *reward = out.reward;
+                terms.copy_from_slice(&out.terms.values());
+                *truncated = out.truncated;
+                if out.truncated {
+                    env.observe(final_obs);
+                    env.reset()?;
+                    env.observe(obs);
+                } else {
+                    // The row already holds this episode's point cloud.
+                    env.observe_state(obs);
+                }
+                Ok(out.episode)
+            })
+            .collect::<Result<_, EnvError>>()?;
+        self.finished.extend(finished.into_iter().flatten());
+        Ok(())
+    }
+
+    /// N × obs_len current observations.
+    pub fn observations(&self) -> &[f32] {
+        &self.observations
+    }
+
+    /// N × obs_len final observations of the episodes that just ended (rows where
+    /// [`VecEnv::truncated`] is set).
+    pub fn final_observations(&self) -> &[f32] {
+        &self.final_observations
+    }
+
+    /// N rewards of the last step.
+    pub fn rewards(&self) -> &[f32] {
+        &self.rewards
+    }
+
+    /// N × 4 reward terms of the last step, in [`unidex_common::env::RewardTerms::NAMES`] order.
+    pub fn reward_terms(&self) -> &[f32] {
+        &self.reward_terms
+    }
+
+    /// N flags: the episode ended at the last step.
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+
+    /// Takes the statistics of the episodes finished since the last call.
+    pub fn drain_episodes(&mut self) -> Vec<EpisodeStats> {
+        std::mem::take(&mut self.finished)
+    }
+
+    /// Bad input absorbed, summed over the environments.
+    pub fn counters(&self) -> EnvCounters {
+        self.envs.iter().map(GraspEnv::counters).fold(EnvCounters::default(), |a, c| EnvCounters {
+            non_finite_actions: a.non_finite_actions + c.non_finite_actions,
+            clamped_actions: a.clamped_actions + c.clamped_actions,
+            sim_failures: a.sim_failures + c.sim_failures,
+        })
+    }
+
+    /// Environment `i`, to inspect.
+    pub fn env(&self, i: usize) -> &GraspEnv {
+        &self.envs[i]
+    }
+}

@@ -1,0 +1,35 @@
+//! What pushes on a body: its contact forces, read back from the impulses rapier applied in
+//! the last physics step (impulse / step length = force). Actuator efforts are read from the
+//! joints by `hand.rs`.
+
+use nalgebra::Vector3;
+use rapier3d::prelude::{PhysicsWorld, RigidBodyHandle};
+use unidex_common::glam_bridge::vector_from_glam;
+
+/// Net contact force (N, world frame) on `body`, from every contact of every collider it has.
+pub(crate) fn contact_force(world: &PhysicsWorld, body: RigidBodyHandle) -> Vector3<f32> {
+    let p = &world.integration_parameters;
+    // Normal impulses are summed over the step's solver iterations; the world-frame friction
+    // impulse is the last iteration's alone.
+    let (normal_to_force, friction_to_force) = (1.0 / p.dt, p.num_solver_iterations as f32 / p.dt);
+    let mut force = Vector3::zeros();
+    let Some(rb) = world.bodies.get(body) else {
+        return force;
+    };
+    for &collider in rb.colliders() {
+        for pair in world.narrow_phase.contact_pairs_with(collider) {
+            // rapier's normal points from the first collider to the second; the contact pushes
+            // the first collider back along it and the second forward.
+            let sign = if pair.collider1 == collider { -1.0 } else { 1.0 };
+            for manifold in pair.solver_manifolds() {
+                let normal = vector_from_glam(manifold.data.normal);
+                for point in &manifold.points {
+                    let friction = vector_from_glam(point.data.warmstart_tangent_world);
+                    force +=
+                        (normal * point.data.impulse * normal_to_force - friction * friction_to_force) * sign;
+                }
+            }
+        }
+    }
+    force
+}

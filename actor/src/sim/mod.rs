@@ -1,0 +1,43 @@
+//! The physics of one tabletop world on rapier: table, object, ShadowHand.
+//!
+//! | file | concept |
+//! |---|---|
+//! | `params.rs` | [`SimParams`], [`JointModel`], [`RootDrive`]: every number, with units and defaults |
+//! | `scene.rs` | the table top at z = 0 and the object from its convex pieces |
+//! | `hand.rs` | the hand in rapier: bodies, colliders, motorised joints, the root anchor |
+//! | `contacts.rs` | collision groups: which hand parts touch each other |
+//! | `forces.rs` | contact wrenches and actuator efforts, from rapier's impulses |
+//! | `drive.rs` | commands → targets, with non-finite/out-of-range inputs counted ([`RejectedInputs`]) |
+//! | `state.rs` | [`SimState`], the plain-data readout |
+//! | `squeeze.rs` | [`TopDownSqueeze`], the scripted grasp that proves the physics can hold |
+//! | `tabletop.rs` | [`Tabletop`]: one world and its control step |
+//! | `error.rs` | [`SimError`] |
+//!
+//! Why it is built this way (impulse joints, force-based motors, a motorised root anchor,
+//! Coulomb friction) is measured in `BENCHMARKS.md`, "Environment physics (issue 3)".
+
+mod contacts;
+mod drive;
+mod error;
+mod forces;
+mod hand;
+mod params;
+mod scene;
+mod squeeze;
+mod state;
+mod tabletop;
+
+pub use drive::RejectedInputs;
+pub use error::SimError;
+pub use hand::JointViolation;
+pub use params::{JointModel, RootDrive, SimParams};
+pub use squeeze::TopDownSqueeze;
+pub use state::SimState;
+pub use tabletop::Tabletop;
+
+// A world is stepped on whichever rayon thread picks it up.
+const _: () = {
+    const fn send<T: Send>() {}
+    send::<Tabletop>();
+    send::<SimState>();
+};

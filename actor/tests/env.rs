@@ -1,0 +1,209 @@
+//! The grasping environment on real rapier worlds: resets, observations, rewards, episode
+//! ends, canonicalisation, determinism, bad input — and the scripted grasp that lifts.
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use unidex_actor::env::{EnvError, EnvParams, GraspEnv, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
+use unidex_common::env::{ObsConfig, ObsField};
+use unidex_common::objects::{
+    DecompositionCache, Mesh, ObjectParams, PointCloud, PreparedObject, bundled_set,
+};
+
+fn pool(categories: &[&str], scale: f32, per_category: usize) -> Arc<ObjectPool> {
+    let manifest = bundled_set();
+    let mut entries = Vec::new();
+    for c in categories {
+        let mut of_c = ObjectPool::select(&manifest, None, &[(*c).to_owned()], &[scale]);
+        of_c.truncate(per_category);
+        entries.extend(of_c);
+    }
+    let cache = DecompositionCache::new(std::env::temp_dir().join("unidex-test-cache"));
+    Arc::new(ObjectPool::prepare(&entries, &ObjectParams::default(), &cache, &|| {}).unwrap())
+}
+
+fn hand() -> Arc<HandSetup> {
+    Arc::new(HandSetup::shadow_hand(&ObsConfig::default()).unwrap())
+}
+
+#[test]
+fn reset_settles_the_object_and_observations_follow_the_layout() {
+    let pool = pool(&["box"], 0.08, 1);
+    let hand = hand();
+    let params = Arc::new(EnvParams::default());
+    let mut env = GraspEnv::new(Arc::clone(&hand), Arc::clone(&pool), params, 0);
+    env.reset().unwrap();
+    let start = env.state().object;
+    assert!(env.state().object_linvel.norm() < 0.01, "settled before the episode starts");
+    assert!(start.translation.z > 0.0 && start.translation.z < 0.08, "resting on the table: {start:?}");
+    let mut obs = vec![f32::NAN; hand.layout.len()];
+    env.observe(&mut obs);
+    assert!(obs.iter().all(|v| v.is_finite()), "every field is written");
+    let cloud = &obs[hand.layout.range(ObsField::PointCloud)];
+    assert_eq!(cloud.len(), 3 * 2048);
+    assert_eq!(
+        cloud[..3],
+        [
+            pool.get(0).prepared.cloud.points[0].x,
+            pool.get(0).prepared.cloud.points[0].y,
+            pool.get(0).prepared.cloud.points[0].z
+        ]
+    );
+    // The hand, held above with zero actions at the open pose, leaves the object where it lies.
+    let open: Vec<f32> = {
+        let mut a = vec![0.0; hand.action_len()];
+        for (i, &(lo, hi)) in hand.finger_ranges.iter().enumerate() {
+            a[6 + i] = 2.0 * (0.0 - lo) / (hi - lo) - 1.0;
+        }
+        a
+    };
+    for _ in 0..120 {
+        env.step(&open).unwrap();
+    }
+    let drift = (env.state().object.translation.vector - start.translation.vector).norm();
+    assert!(drift < 1e-3, "the object stays put on the table (moved {drift} m in 2 s)");
+}
+
+#[test]
+fn episodes_end_at_the_time_limit_and_reset_automatically() {
+    let pool = pool(&["box", "cylinder"], 0.08, 1);
+    let params = EnvParams { episode_steps: 25, ..EnvParams::default() };
+    let hand = hand();
+    let mut env = VecEnv::new(2, Arc::clone(&hand), pool, params).unwrap();
+    let zeros = vec![0.0; 2 * hand.action_len()];
+    for k in 1..=25 {
+        env.step(&zeros).unwrap();
+        assert_eq!(env.truncated().iter().all(|&t| t), k == 25, "step {k}");
+    }
+    let finished = env.drain_episodes();
+    assert_eq!(finished.len(), 2);
+    assert!(finished.iter().all(|e| e.length == 25 && !e.success && !e.sim_failure));
+    let sum: f32 = finished[0].terms.values().iter().sum();
+    assert!((sum - finished[0].episode_return).abs() < 1e-3, "the terms add up to the return");
+    assert_eq!(env.env(0).episode_step(), 0, "auto-reset");
+    let cloud = env.observations()[hand.layout.range(ObsField::PointCloud)].to_vec();
+    assert!(cloud.iter().any(|&v| v != 0.0), "the new episode's point cloud is in the observation");
+    env.step(&zeros).unwrap();
+    assert_eq!(env.observations()[hand.layout.range(ObsField::PointCloud)], cloud[..], "and stays there");
+    assert!(env.final_observations().iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn same_seed_same_actions_give_a_bit_identical_trajectory() {
+    let pool = pool(&["box", "cylinder"], 0.08, 1);
+    let hand = hand();
+    let params = EnvParams { episode_steps: 40, seed: 7, ..EnvParams::default() };
+    let run = || {
+        let mut env = VecEnv::new(2, Arc::clone(&hand), Arc::clone(&pool), params.clone()).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut trace: Vec<u32> = Vec::new();
+        for _ in 0..60 {
+            let actions: Vec<f32> = (0..2 * hand.action_len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+            env.step(&actions).unwrap();
+            trace.extend(env.observations().iter().chain(env.rewards()).map(|v| v.to_bits()));
+        }
+        trace
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a.len(), b.len());
+    assert!(a == b, "two runs differ at value {:?}", a.iter().zip(&b).position(|(x, y)| x != y));
+    let other = EnvParams { seed: 8, ..params.clone() };
+    let mut env = VecEnv::new(2, Arc::clone(&hand), Arc::clone(&pool), other).unwrap();
+    env.step(&vec![0.0; 2 * hand.action_len()]).unwrap();
+    let first: Vec<u32> = env.observations().iter().map(|v| v.to_bits()).collect();
+    assert_ne!(&first[..], &a[..first.len()], "another seed, another episode");
+}
+
+#[test]
+fn bad_actions_are_contained_and_counted() {
+    let pool = pool(&["box"], 0.08, 1);
+    let hand = hand();
+    let mut env = VecEnv::new(1, Arc::clone(&hand), pool, EnvParams::default()).unwrap();
+    let mut actions = vec![0.0; hand.action_len()];
+    actions[0] = f32::NAN;
+    actions[7] = f32::INFINITY;
+    actions[8] = 5.0;
+    for _ in 0..10 {
+        env.step(&actions).unwrap();
+    }
+    let c = env.counters();
+    assert_eq!(c.non_finite_actions, 20);
+    assert_eq!(c.clamped_actions, 10);
+    assert!(env.observations().iter().all(|v| v.is_finite()));
+    assert!(matches!(env.step(&actions[..5]), Err(EnvError::ActionLength { .. })));
+}
+
+#[test]
+fn observations_are_canonicalised_to_zero_object_goal_yaw() {
+    let pool = pool(&["box"], 0.08, 1);
+    let hand = hand();
+    let layout = &hand.layout;
+    for seed in 0..3 {
+        let params = EnvParams { seed, ..EnvParams::default() };
+        let env = VecEnv::new(1, Arc::clone(&hand), Arc::clone(&pool), params).unwrap();
+        let obs = env.observations();
+        let v = |f: ObsField| {
+            let s = &obs[layout.range(f)];
+            Vector3::new(s[0], s[1], s[2])
+        };
+        let o = &obs[layout.range(ObsField::ObjectRot)];
+        let object_rot = UnitQuaternion::from_quaternion(Quaternion::new(o[0], o[1], o[2], o[3]));
+        let goal = object_rot * v(ObsField::GoalRootPos);
+        // The default goal is straight above, so the goal palm's finger direction sets the yaw.
+        let g = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(
+            &obs[layout.range(ObsField::GoalRootRot)],
+        ));
+        let fingers = object_rot * (UnitQuaternion::from_rotation_matrix(&g) * Vector3::z());
+        let heading = if goal.xy().norm() > 1e-3 { goal } else { fingers };
+        assert!(heading.y.abs() < 1e-4 && heading.x > 0.0, "seed {seed}: canonical heading {heading:?}");
+    }
+}
+
+#[test]
+fn a_degenerate_object_is_refused_with_its_id() {
+    let flat = Mesh::new(
+        vec![[0.0, 0.0, 0.0].into(), [0.05, 0.0, 0.0].into(), [0.0, 0.05, 0.0].into()],
+        vec![[0, 1, 2]],
+    );
+    let object = PreparedObject {
+        id: "pancake-000-s0.08".into(),
+        mesh: flat.clone(),
+        pieces: vec![flat],
+        cloud: PointCloud { points: vec![[0.0, 0.0, 0.0].into(); 2048], normals: vec![Vector3::z(); 2048] },
+    };
+    let pool = Arc::new(ObjectPool::new(vec![(object, 0.08)]).unwrap());
+    let err =
+        VecEnv::new(1, hand(), pool, EnvParams::default()).err().expect("a flat object cannot be simulated");
+    assert!(err.to_string().contains("pancake-000-s0.08"), "{err}");
+}
+
+#[test]
+fn the_scripted_grasp_lifts_boxes_and_cylinders() {
+    let pool = pool(&["box", "cylinder"], 0.08, 2);
+    let hand = hand();
+    let params = EnvParams::default();
+    let envs = 4;
+    let mut env = VecEnv::new(envs, Arc::clone(&hand), pool, params.clone()).unwrap();
+    let mut policy = ScriptedGrasp::new(&hand, &params.sim, params.lift_height, envs);
+    let (a_len, o_len) = (hand.action_len(), hand.layout.len());
+    let mut actions = vec![0.0; envs * a_len];
+    for _ in 0..params.episode_steps {
+        for i in 0..envs {
+            let step = env.env(i).episode_step();
+            policy.act(
+                i,
+                step,
+                &env.observations()[i * o_len..(i + 1) * o_len],
+                &hand.layout,
+                &mut actions[i * a_len..(i + 1) * a_len],
+            );
+        }
+        env.step(&actions).unwrap();
+    }
+    let episodes = env.drain_episodes();
+    assert_eq!(episodes.len(), envs);
+    let lifted = episodes.iter().filter(|e| e.success).count();
+    assert!(lifted >= 3, "the scripted grasp lifts most boxes and cylinders to the target: {episodes:#?}");
+}

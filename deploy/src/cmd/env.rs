@@ -1,0 +1,291 @@
+//! `unidex env`: run the grasping environment — speed figures and policy rollouts.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use unidex_actor::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
+use unidex_common::env::RewardTerms;
+use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
+
+/// `unidex env ...`
+#[derive(Subcommand)]
+pub enum EnvCommand {
+    /// Environment speed: whole environment steps (1/60 s each: physics, observation, reward)
+    /// per second, random actions changed every 20 steps as in the MuJoCo anchor, on the
+    /// threads given; episodes outlast the run and a reset's cost is reported apart
+    /// (`reset_ms`). Default object: one box at scale 0.08. Prints one JSON line.
+    Bench {
+        /// Environments stepped in parallel.
+        #[arg(long, default_value_t = 1)]
+        envs: usize,
+        /// Steps per environment.
+        #[arg(long, default_value_t = 3000)]
+        steps: usize,
+        #[command(flatten)]
+        objects: ObjectArgs,
+        /// Worker threads (default: one per environment, at most the cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Accepted for symmetry: the output is always JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a policy for whole episodes and report success rate, returns and reward terms.
+    Rollout {
+        /// Which policy acts.
+        #[arg(long, value_enum, default_value_t = PolicyKind::Scripted)]
+        policy: PolicyKind,
+        /// Episodes to run (in total, over all environments).
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Environments stepped in parallel.
+        #[arg(long, default_value_t = 2)]
+        envs: usize,
+        #[command(flatten)]
+        objects: ObjectArgs,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print one JSON document instead of a summary.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Policies `env rollout` can run without a trained network.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum PolicyKind {
+    /// Uniform random actions.
+    Random,
+    /// Approach from above, close the fingers, lift.
+    Scripted,
+}
+
+/// Which objects go on the table.
+#[derive(Args, Clone)]
+pub struct ObjectArgs {
+    /// The object set's manifest (default: the bundled procedural set).
+    #[arg(long)]
+    manifest: Option<PathBuf>,
+    /// Only this split: train, unseen_object or unseen_category.
+    #[arg(long)]
+    split: Option<Split>,
+    /// Only these categories (comma-separated), e.g. `box,cylinder`.
+    #[arg(long, value_delimiter = ',')]
+    category: Vec<String>,
+    /// Only these scales (bounding-sphere radius, m), e.g. `0.08,0.10`.
+    #[arg(long, value_delimiter = ',')]
+    scale: Vec<f32>,
+    /// At most this many objects (the first in manifest order).
+    #[arg(long)]
+    max_objects: Option<usize>,
+    /// Seed of the environments.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// An environment parameters file (JSON, any subset of the fields of `EnvParams`).
+    #[arg(long)]
+    params: Option<PathBuf>,
+}
+
+impl ObjectArgs {
+    fn env_params(&self) -> anyhow::Result<EnvParams> {
+        let mut params = match &self.params {
+            Some(path) => {
+                let text =
+                    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+                serde_json::from_str(&text)
+                    .with_context(|| format!("{}: not valid environment parameters", path.display()))?
+            }
+            None => EnvParams::default(),
+        };
+        params.seed = self.seed;
+        Ok(params)
+    }
+
+    fn pool(&self) -> anyhow::Result<ObjectPool> {
+        let manifest = match &self.manifest {
+            Some(path) => Manifest::load(path)?,
+            None => bundled_set(),
+        };
+        let mut entries = ObjectPool::select(&manifest, self.split, &self.category, &self.scale);
+        if let Some(n) = self.max_objects {
+            entries.truncate(n);
+        }
+        anyhow::ensure!(!entries.is_empty(), "no object matches the selection (split, --category, --scale)");
+        let bar = progress(entries.len() as u64, "preparing objects");
+        let pool = ObjectPool::prepare(
+            &entries,
+            &ObjectParams::default(),
+            &DecompositionCache::user_default(),
+            &|| bar.inc(1),
+        )?;
+        bar.finish_and_clear();
+        tracing::info!(objects = pool.len(), "objects ready");
+        Ok(pool)
+    }
+}
+
+fn progress(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {per_sec} eta {eta}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_owned());
+    bar
+}
+
+/// Runs an `unidex env` subcommand.
+pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
+    let threads = match &cmd {
+        EnvCommand::Bench { threads, envs, .. } => threads.unwrap_or((*envs).min(num_cores())),
+        EnvCommand::Rollout { threads, .. } => threads.unwrap_or(0),
+    };
+    let pool =
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
+    pool.install(|| match cmd {
+        EnvCommand::Bench { envs, steps, objects, .. } => bench(envs, steps, &objects),
+        EnvCommand::Rollout { policy, episodes, envs, objects, json, .. } => {
+            rollout(policy, episodes, envs, &objects, json)
+        }
+    })
+}
+
+fn num_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The hand and the prepared objects for `envs` environments.
+fn setup(
+    envs: usize,
+    objects: &ObjectArgs,
+    params: &EnvParams,
+) -> anyhow::Result<(Arc<HandSetup>, Arc<ObjectPool>)> {
+    anyhow::ensure!(envs > 0, "--envs must be at least 1");
+    Ok((Arc::new(HandSetup::shadow_hand(&params.obs)?), Arc::new(objects.pool()?)))
+}
+
+fn bench(envs: usize, steps: usize, objects: &ObjectArgs) -> anyhow::Result<()> {
+    let defaults = ObjectArgs {
+        category: vec!["box".into()],
+        scale: vec![0.08],
+        max_objects: Some(1),
+        ..objects.clone()
+    };
+    let objects = if objects.category.is_empty() && objects.manifest.is_none() { &defaults } else { objects };
+    // Time stepping alone, like the MuJoCo anchor: episodes outlast the run, and the cost of
+    // a reset (world build, drop and settle) is reported on its own.
+    let mut params = objects.env_params()?;
+    params.episode_steps = u32::try_from(steps + 1).unwrap_or(u32::MAX);
+    let (hand, pool) = setup(envs, objects, &params)?;
+    let built = Instant::now();
+    let mut env = VecEnv::new(envs, hand, pool, params.clone())?;
+    let reset_ms = built.elapsed().as_secs_f64() * 1e3 / envs as f64;
+    let a_len = env.hand().action_len();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut actions = vec![0.0f32; envs * a_len];
+    let start = Instant::now();
+    for k in 0..steps {
+        if k % 20 == 0 {
+            actions.iter_mut().for_each(|a| *a = rng.random_range(-1.0..1.0));
+        }
+        env.step(&actions)?;
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let env_steps = (envs * steps) as f64;
+    println!(
+        "{}",
+        json!({
+            "bench": "env",
+            "envs": envs,
+            "steps": steps,
+            "threads": rayon::current_num_threads(),
+            "substeps": params.sim.substeps,
+            "env_steps_per_sec": env_steps / secs,
+            "physics_steps_per_sec": env_steps * f64::from(params.sim.substeps) / secs,
+            "reset_ms": reset_ms,
+            "sim_failures": env.counters().sim_failures,
+        })
+    );
+    Ok(())
+}
+
+fn rollout(
+    policy: PolicyKind,
+    episodes: usize,
+    envs: usize,
+    objects: &ObjectArgs,
+    json_out: bool,
+) -> anyhow::Result<()> {
+    let params = objects.env_params()?;
+    let (hand, pool) = setup(envs, objects, &params)?;
+    let mut env = VecEnv::new(envs, Arc::clone(&hand), pool, params.clone())?;
+    let a_len = hand.action_len();
+    let o_len = hand.layout.len();
+    let mut scripted = ScriptedGrasp::new(&hand, &params.sim, params.lift_height, envs);
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed);
+    let mut actions = vec![0.0f32; envs * a_len];
+    let mut done: Vec<EpisodeStats> = Vec::with_capacity(episodes);
+    let bar = progress(episodes as u64, "episodes");
+    while done.len() < episodes {
+        for i in 0..envs {
+            let row = &mut actions[i * a_len..(i + 1) * a_len];
+            match policy {
+                PolicyKind::Random => row.iter_mut().for_each(|a| *a = rng.random_range(-1.0..1.0)),
+                PolicyKind::Scripted => {
+                    let step = env.env(i).episode_step();
+                    scripted.act(i, step, &env.observations()[i * o_len..(i + 1) * o_len], &hand.layout, row);
+                }
+            }
+        }
+        env.step(&actions)?;
+        for e in env.drain_episodes() {
+            if done.len() < episodes {
+                bar.inc(1);
+                done.push(e);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let n = done.len() as f32;
+    let mean = |f: &dyn Fn(&EpisodeStats) -> f32| done.iter().map(f).sum::<f32>() / n;
+    let terms: serde_json::Map<String, serde_json::Value> = RewardTerms::NAMES
+        .iter()
+        .enumerate()
+        .map(|(k, name)| ((*name).to_owned(), json!(mean(&|e| e.terms.values()[k]))))
+        .collect();
+    let counters = env.counters();
+    let summary = json!({
+        "policy": format!("{policy:?}").to_lowercase(),
+        "episodes": done.len(),
+        "success_rate": mean(&|e| f32::from(u8::from(e.success))),
+        "mean_return": mean(&|e| e.episode_return),
+        "mean_final_distance": mean(&|e| e.final_distance),
+        "reward_terms": terms,
+        "sim_failures": counters.sim_failures,
+        "non_finite_actions": counters.non_finite_actions,
+        "clamped_actions": counters.clamped_actions,
+    });
+    if json_out {
+        println!("{summary}");
+    } else {
+        println!(
+            "{} episodes ({:?} policy): success rate {:.2}, mean return {:.2}, mean final distance {:.3} m",
+            done.len(),
+            policy,
+            summary["success_rate"].as_f64().unwrap_or(0.0),
+            summary["mean_return"].as_f64().unwrap_or(0.0),
+            summary["mean_final_distance"].as_f64().unwrap_or(0.0),
+        );
+        println!("mean reward terms per episode: {}", summary["reward_terms"]);
+    }
+    Ok(())
+}

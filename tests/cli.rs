@@ -133,3 +133,30 @@ fn objects_list_export_import_round_trip() {
     let e = failure(&["objects", "export", "no-such-object", "--out", "/tmp/x.obj"]);
     assert!(e.contains("no-such-object"), "{e}");
 }
+
+#[test]
+fn env_rollout_and_bench_report_json() {
+    let cache = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_unidex"))
+            .args(args)
+            .env("UNIDEX_CACHE", cache.path())
+            .output()
+            .expect("the unidex binary runs");
+        assert!(out.status.success(), "unidex {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice::<Value>(&out.stdout).expect("JSON on stdout")
+    };
+    let v = run(&["env", "rollout", "--policy", "scripted", "--episodes", "2", "--envs", "2", "--category", "box", "--scale", "0.08", "--max-objects", "1", "--json"]);
+    assert_eq!(v["episodes"], 2);
+    let rate = v["success_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rate));
+    assert!(v["mean_return"].as_f64().unwrap().is_finite());
+    for term in ["goal", "reach", "lift", "move"] {
+        assert!(v["reward_terms"][term].is_number(), "{term} reported");
+    }
+    let v = run(&["env", "bench", "--envs", "1", "--steps", "30", "--json"]);
+    assert!(v["env_steps_per_sec"].as_f64().unwrap() > 0.0);
+    assert!(cache.path().join("decomposition").exists(), "decompositions are cached where UNIDEX_CACHE says");
+    let e = failure(&["env", "rollout", "--category", "no_such_category"]);
+    assert!(e.contains("no object matches"), "{e}");
+}

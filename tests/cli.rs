@@ -146,7 +146,23 @@ fn env_rollout_and_bench_report_json() {
         assert!(out.status.success(), "unidex {args:?}: {}", String::from_utf8_lossy(&out.stderr));
         serde_json::from_slice::<Value>(&out.stdout).expect("JSON on stdout")
     };
-    let v = run(&["env", "rollout", "--policy", "scripted", "--episodes", "2", "--envs", "2", "--category", "box", "--scale", "0.08", "--max-objects", "1", "--json"]);
+    let v = run(&[
+        "env",
+        "rollout",
+        "--policy",
+        "scripted",
+        "--episodes",
+        "2",
+        "--envs",
+        "2",
+        "--category",
+        "box",
+        "--scale",
+        "0.08",
+        "--max-objects",
+        "1",
+        "--json",
+    ]);
     assert_eq!(v["episodes"], 2);
     let rate = v["success_rate"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&rate));

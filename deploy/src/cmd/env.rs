@@ -29,10 +29,7 @@ pub enum EnvCommand {
         #[arg(long, default_value_t = 3000)]
         steps: usize,
         #[command(flatten)]
-        objects: ObjectArgs,
-        /// Worker threads (default: one per environment, at most the cores).
-        #[arg(long)]
-        threads: Option<usize>,
+        objects: EnvArgs,
         /// Accepted for symmetry: the output is always JSON.
         #[arg(long)]
         json: bool,
@@ -49,10 +46,7 @@ pub enum EnvCommand {
         #[arg(long, default_value_t = 2)]
         envs: usize,
         #[command(flatten)]
-        objects: ObjectArgs,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
+        objects: EnvArgs,
         /// Print one JSON document instead of a summary.
         #[arg(long)]
         json: bool,
@@ -68,9 +62,12 @@ pub enum PolicyKind {
     Scripted,
 }
 
-/// Which objects go on the table.
+/// Which objects go on the table, and how the environments run.
 #[derive(Args, Clone)]
-pub struct ObjectArgs {
+pub struct EnvArgs {
+    /// Worker threads (default: all cores; never more than there are environments).
+    #[arg(long)]
+    threads: Option<usize>,
     /// The object set's manifest (default: the bundled procedural set).
     #[arg(long)]
     manifest: Option<PathBuf>,
@@ -94,7 +91,7 @@ pub struct ObjectArgs {
     params: Option<PathBuf>,
 }
 
-impl ObjectArgs {
+impl EnvArgs {
     fn env_params(&self) -> anyhow::Result<EnvParams> {
         let mut params = match &self.params {
             Some(path) => {
@@ -145,10 +142,8 @@ fn progress(len: u64, what: &str) -> ProgressBar {
 
 /// Runs an `unidex env` subcommand.
 pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
-    let threads = match &cmd {
-        EnvCommand::Bench { threads, envs, .. } => threads.unwrap_or((*envs).min(num_cores())),
-        EnvCommand::Rollout { threads, .. } => threads.unwrap_or(0),
-    };
+    let (EnvCommand::Bench { envs, objects, .. } | EnvCommand::Rollout { envs, objects, .. }) = &cmd;
+    let threads = objects.threads.unwrap_or_else(num_cores).min(*envs).max(1);
     let pool =
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     pool.install(|| match cmd {
@@ -166,20 +161,16 @@ fn num_cores() -> usize {
 /// The hand and the prepared objects for `envs` environments.
 fn setup(
     envs: usize,
-    objects: &ObjectArgs,
+    objects: &EnvArgs,
     params: &EnvParams,
 ) -> anyhow::Result<(Arc<HandSetup>, Arc<ObjectPool>)> {
     anyhow::ensure!(envs > 0, "--envs must be at least 1");
     Ok((Arc::new(HandSetup::shadow_hand(&params.obs)?), Arc::new(objects.pool()?)))
 }
 
-fn bench(envs: usize, steps: usize, objects: &ObjectArgs) -> anyhow::Result<()> {
-    let defaults = ObjectArgs {
-        category: vec!["box".into()],
-        scale: vec![0.08],
-        max_objects: Some(1),
-        ..objects.clone()
-    };
+fn bench(envs: usize, steps: usize, objects: &EnvArgs) -> anyhow::Result<()> {
+    let defaults =
+        EnvArgs { category: vec!["box".into()], scale: vec![0.08], max_objects: Some(1), ..objects.clone() };
     let objects = if objects.category.is_empty() && objects.manifest.is_none() { &defaults } else { objects };
     // Time stepping alone, like the MuJoCo anchor: episodes outlast the run, and the cost of
     // a reset (world build, drop and settle) is reported on its own.
@@ -222,7 +213,7 @@ fn rollout(
     policy: PolicyKind,
     episodes: usize,
     envs: usize,
-    objects: &ObjectArgs,
+    objects: &EnvArgs,
     json_out: bool,
 ) -> anyhow::Result<()> {
     let params = objects.env_params()?;

@@ -9,7 +9,7 @@ use crate::sim::{SimParams, TopDownSqueeze};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnvParams {
-    /// The physics. Default: [`SimParams::default`] with hand and object friction 1.5.
+    /// The physics. Default: [`SimParams::default`].
     pub sim: SimParams,
     /// Reward weights and thresholds (Table 3).
     pub reward: RewardParams,
@@ -39,9 +39,7 @@ pub struct EnvParams {
 impl Default for EnvParams {
     fn default() -> Self {
         Self {
-            // Grasping friction of the task: μ = 1.5 on the hand and the object (the table keeps
-            // the simulator's); at μ = 1 the scripted grasp holds cylinders a third as often.
-            sim: SimParams { hand_friction: 1.5, object_friction: 1.5, ..SimParams::default() },
+            sim: SimParams::default(),
             reward: RewardParams::default(),
             obs: ObsConfig::default(),
             episode_steps: 200,

@@ -68,9 +68,11 @@ pub struct SimParams {
     pub hand_gravity_scale: f32,
     /// Object density (kg/m³). Default 500.
     pub object_density: f32,
-    /// Friction coefficient of the object's colliders. Default 1.0.
+    /// Friction coefficient of the object's colliders. Default 2.0, so that hand–object
+    /// contacts combine (by the average) to μ = 1.5: at μ = 1 the scripted top-down grasp
+    /// holds cylinders a tenth as often (`BENCHMARKS.md`).
     pub object_friction: f32,
-    /// Friction coefficient of the hand's colliders. Default 1.0.
+    /// Friction coefficient of the hand's colliders (hand–hand contacts: μ = 1). Default 1.0.
     pub hand_friction: f32,
     /// Friction coefficient of the table top. Default 0.5. Pairs combine by the average.
     pub table_friction: f32,
@@ -128,7 +130,7 @@ impl Default for SimParams {
             gravity: 9.81,
             hand_gravity_scale: 0.0,
             object_density: 500.0,
-            object_friction: 1.0,
+            object_friction: 2.0,
             hand_friction: 1.0,
             table_friction: 0.5,
             contact_prediction: 0.02,
@@ -230,7 +232,7 @@ mod tests {
         assert_eq!((p.control_hz, p.substeps, p.solver_iterations), (60.0, 2, 4));
         assert_eq!((p.pgs_iterations, p.warmstart_joints), (1, false));
         assert_eq!((p.gravity, p.hand_gravity_scale, p.object_density), (9.81, 0.0, 500.0));
-        assert_eq!((p.object_friction, p.hand_friction, p.table_friction), (1.0, 1.0, 0.5));
+        assert_eq!((p.object_friction, p.hand_friction, p.table_friction), (2.0, 1.0, 0.5));
         assert_eq!(p.contact_prediction, 0.02);
         assert_eq!((p.finger_stiffness, p.finger_armature, p.limit_margin), (1.0, 3e-4, 0.2));
         assert_eq!((p.joint_model, p.root_drive), (JointModel::Impulse, RootDrive::Weld));

@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand};
 /// unidex — universal dexterous grasping with a ShadowHand, as a distributed actor–learner
 /// system over zenoh.
 #[derive(Parser)]
-#[command(name = "unidex", version, about, long_about = None, propagate_version = true)]
+#[command(name = "unidex", version, propagate_version = true)]
 struct Cli {
     /// Log filter (tracing `EnvFilter` syntax, e.g. `info`, `unidex=debug`); `RUST_LOG` wins.
     #[arg(long, global = true, default_value = "info")]
@@ -36,6 +36,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    restore_sigpipe();
     let cli = Cli::parse();
     init_logging(&cli.log);
     let result = match cli.command {
@@ -59,4 +60,15 @@ fn init_logging(default: &str) {
         .or_else(|_| tracing_subscriber::EnvFilter::try_new(default))
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+}
+
+/// `unidex objects list | head` should end quietly, as other command-line tools do: Rust
+/// ignores SIGPIPE by default, which turns a closed pipe into a panic on the next print.
+fn restore_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in `main`, before any other thread exists; SIG_DFL is a valid
+    // disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
 }

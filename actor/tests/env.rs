@@ -162,6 +162,23 @@ fn observations_are_canonicalised_to_zero_object_goal_yaw() {
 }
 
 #[test]
+fn the_hand_cannot_be_driven_through_the_table() {
+    let pool = pool(&["box"], 0.08, 1);
+    let hand = hand();
+    let params = EnvParams::default();
+    let floor = params.min_root_height;
+    let mut env = GraspEnv::new(Arc::clone(&hand), pool, Arc::new(params), 0);
+    env.reset().unwrap();
+    let mut down = vec![0.0; hand.action_len()];
+    down[2] = -1.0;
+    for _ in 0..60 {
+        env.step(&down).unwrap();
+    }
+    let z = env.state().root.translation.z;
+    assert!(z > floor - 0.011, "the root stops near {floor} m, not below the table: {z}");
+}
+
+#[test]
 fn a_degenerate_object_is_refused_with_its_id() {
     let flat = Mesh::new(
         vec![[0.0, 0.0, 0.0].into(), [0.05, 0.0, 0.0].into(), [0.0, 0.05, 0.0].into()],

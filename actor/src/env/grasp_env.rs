@@ -238,7 +238,10 @@ impl GraspEnv {
         let a = &self.scratch.action;
         let t = yaw.to_world(&Vector3::new(a[0], a[1], a[2]));
         let r = yaw.to_world(&Vector3::new(a[3], a[4], a[5]));
-        let root = [t.x, t.y, t.z, r.x, r.y, r.z];
+        // The root is welded to its target and not stopped by the table: keep the palm from
+        // being driven down through it.
+        let down_blocked = self.state.root.translation.z <= self.params.min_root_height && t.z < 0.0;
+        let root = [t.x, t.y, if down_blocked { 0.0 } else { t.z }, r.x, r.y, r.z];
         hand.finger_targets(&a[6..], &mut self.scratch.fingers);
         let failed = match world.step(&root, &self.scratch.fingers) {
             Ok(()) => false,

@@ -26,6 +26,10 @@ pub struct EnvParams {
     /// Physics steps allowed for the object to settle at reset (not counted as episode
     /// steps). Default 600 (5 s).
     pub settle_max_steps: usize,
+    /// Root commands stop moving the hand down once its root (the palm frame's origin) is this
+    /// low (m): the simulated root is not stopped by the table. Default 0.015 (about a palm
+    /// half-thickness plus a margin).
+    pub min_root_height: f32,
     /// The hand starts this far straight above its goal pose. Default 0.1.
     pub hand_clearance: f32,
     /// The default goal when none is given.
@@ -47,6 +51,7 @@ impl Default for EnvParams {
             success_distance: 0.05,
             drop_height: 0.01,
             settle_max_steps: 600,
+            min_root_height: 0.015,
             hand_clearance: 0.1,
             default_goal: DefaultGoal::default(),
             canonicalize: true,
@@ -90,6 +95,7 @@ mod tests {
         assert_eq!((p.episode_steps, p.lift_height, p.success_distance), (200, 0.3, 0.05));
         assert_eq!((p.drop_height, p.settle_max_steps, p.hand_clearance), (0.01, 600, 0.1));
         assert!(p.canonicalize);
+        assert_eq!(p.min_root_height, 0.015);
         assert_eq!(p.seed, 0);
         assert_eq!((p.default_goal.reach_to_far_edge, p.default_goal.min_reach), (0.14, 0.06));
     }

@@ -45,11 +45,7 @@ fn reset_settles_the_object_and_observations_follow_the_layout() {
     assert_eq!(cloud.len(), 3 * 2048);
     assert_eq!(
         cloud[..3],
-        [
-            pool.get(0).prepared.cloud.points[0].x,
-            pool.get(0).prepared.cloud.points[0].y,
-            pool.get(0).prepared.cloud.points[0].z
-        ]
+        [pool.get(0).cloud.points[0].x, pool.get(0).cloud.points[0].y, pool.get(0).cloud.points[0].z]
     );
     // The hand, held above with zero actions at the open pose, leaves the object where it lies.
     let open: Vec<f32> = {
@@ -190,7 +186,7 @@ fn a_degenerate_object_is_refused_with_its_id() {
         pieces: vec![flat],
         cloud: PointCloud { points: vec![[0.0, 0.0, 0.0].into(); 2048], normals: vec![Vector3::z(); 2048] },
     };
-    let pool = Arc::new(ObjectPool::new(vec![(object, 0.08)]).unwrap());
+    let pool = Arc::new(ObjectPool::new(vec![object]).unwrap());
     let err =
         VecEnv::new(1, hand(), pool, EnvParams::default()).err().expect("a flat object cannot be simulated");
     assert!(err.to_string().contains("pancake-000-s0.08"), "{err}");

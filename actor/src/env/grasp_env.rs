@@ -136,12 +136,11 @@ impl GraspEnv {
         let object = Arc::clone(self.pool.get(index));
         // A fresh world per episode: rapier's contact and solver caches carry history, and an
         // episode must depend only on its seed and its actions (replay re-simulates it).
-        let world = Tabletop::new(&self.hand.model, &object.prepared.pieces, &self.params.sim)
-            .map_err(|e| EnvError::Sim { object: object.prepared.id.clone(), source: e })?;
+        let world = Tabletop::new(&self.hand.model, &object.pieces, &self.params.sim)
+            .map_err(|e| EnvError::Sim { object: object.id.clone(), source: e })?;
         self.world = Some((index, world));
         let rotation = random_rotation(&mut self.rng);
         let (low, high) = object
-            .prepared
             .mesh
             .vertices
             .iter()
@@ -153,14 +152,13 @@ impl GraspEnv {
         let parked = Isometry3::translation(0.0, 0.0, self.params.drop_height - low + high + 0.5);
         let zeros = vec![0.0; self.hand.model.dof()];
         let (_, world) = self.world.as_mut().expect("built above");
-        let sim_error = |e| EnvError::Sim { object: object.prepared.id.clone(), source: e };
+        let sim_error = |e| EnvError::Sim { object: object.id.clone(), source: e };
         world.place(&object_pose, &parked, &zeros).map_err(sim_error)?;
         world.settle(self.params.settle_max_steps).map_err(sim_error)?;
         world.state(&mut self.state);
         let settled = self.state.object;
         let start = Point3::from(settled.translation.vector);
-        let world_vertices: Vec<Point3<f32>> =
-            object.prepared.mesh.vertices.iter().map(|v| settled * v).collect();
+        let world_vertices: Vec<Point3<f32>> = object.mesh.vertices.iter().map(|v| settled * v).collect();
         let across = grasp_heading(&world_vertices, &start, self.rng.random_bool(0.5));
         let goal = match &self.goal_override {
             Some(goal) => goal.clone(),
@@ -247,12 +245,12 @@ impl GraspEnv {
             Ok(()) => false,
             Err(SimError::NonFiniteState { bodies }) => {
                 self.counters.sim_failures += 1;
-                tracing::warn!(bodies, object = %self.pool.get(self.episode.object).prepared.id, "physics went non-finite; rolled back, ending the episode");
+                tracing::warn!(bodies, object = %self.pool.get(self.episode.object).id, "physics went non-finite; rolled back, ending the episode");
                 true
             }
             Err(e) => {
                 return Err(EnvError::Sim {
-                    object: self.pool.get(self.episode.object).prepared.id.clone(),
+                    object: self.pool.get(self.episode.object).id.clone(),
                     source: e,
                 });
             }
@@ -292,7 +290,7 @@ impl GraspEnv {
     /// Writes the current observation (length [`HandSetup::layout`]`.len()`) into `out`.
     pub fn observe(&mut self, out: &mut [f32]) {
         self.observe_state(out);
-        let cloud = &self.pool.get(self.episode.object).prepared.cloud;
+        let cloud = &self.pool.get(self.episode.object).cloud;
         let range = self.hand.layout.range(ObsField::PointCloud);
         for (o, v) in out[range].iter_mut().zip(cloud.points.iter().flat_map(|p| [p.x, p.y, p.z])) {
             *o = v;
@@ -386,7 +384,7 @@ impl GraspEnv {
 
     /// The current object's id.
     pub fn object_id(&self) -> &str {
-        &self.pool.get(self.episode.object).prepared.id
+        &self.pool.get(self.episode.object).id
     }
 
     /// Bad input absorbed so far.

@@ -28,7 +28,7 @@ pub use canonical::YawFrame;
 pub use error::EnvError;
 pub use grasp_env::{EnvCounters, EpisodeStats, GraspEnv, StepOutcome};
 pub use hand_setup::HandSetup;
-pub use object_pool::{ObjectPool, PoolObject};
+pub use object_pool::ObjectPool;
 pub use params::{DefaultGoal, EnvParams};
 pub use scripted::ScriptedGrasp;
 pub use vec_env::VecEnv;

@@ -13,30 +13,16 @@ use super::EnvError;
 /// Prepared objects (scaled mesh, convex pieces, point cloud), shared read-only.
 #[derive(Clone, Debug)]
 pub struct ObjectPool {
-    objects: Vec<Arc<PoolObject>>,
-}
-
-/// One object of the pool with what a reset needs precomputed.
-#[derive(Debug)]
-pub struct PoolObject {
-    /// Mesh, pieces and cloud at the entry's scale.
-    pub prepared: PreparedObject,
-    /// Bounding-sphere radius (m): the entry's scale.
-    pub radius: f32,
+    objects: Vec<Arc<PreparedObject>>,
 }
 
 impl ObjectPool {
     /// A pool of already prepared objects. Fails on an empty list.
-    pub fn new(objects: Vec<(PreparedObject, f32)>) -> Result<Self, EnvError> {
+    pub fn new(objects: Vec<PreparedObject>) -> Result<Self, EnvError> {
         if objects.is_empty() {
             return Err(EnvError::NoObjects("the object list is empty".into()));
         }
-        Ok(Self {
-            objects: objects
-                .into_iter()
-                .map(|(prepared, radius)| Arc::new(PoolObject { prepared, radius }))
-                .collect(),
-        })
+        Ok(Self { objects: objects.into_iter().map(Arc::new).collect() })
     }
 
     /// Prepares `entries` in parallel (decomposition through `cache`), calling `tick` after
@@ -54,7 +40,7 @@ impl ObjectPool {
                 let prepared = entry.prepare(params, cache)?;
                 tracing::debug!(id = %entry.id, pieces = prepared.pieces.len(), "prepared object");
                 tick();
-                Ok((prepared, entry.scale))
+                Ok(prepared)
             })
             .collect::<Result<Vec<_>, EnvError>>()?;
         Self::new(objects)
@@ -90,7 +76,7 @@ impl ObjectPool {
     }
 
     /// Object `i`.
-    pub fn get(&self, i: usize) -> &Arc<PoolObject> {
+    pub fn get(&self, i: usize) -> &Arc<PreparedObject> {
         &self.objects[i]
     }
 }

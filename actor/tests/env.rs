@@ -48,13 +48,8 @@ fn reset_settles_the_object_and_observations_follow_the_layout() {
         [pool.get(0).cloud.points[0].x, pool.get(0).cloud.points[0].y, pool.get(0).cloud.points[0].z]
     );
     // The hand, held above with zero actions at the open pose, leaves the object where it lies.
-    let open: Vec<f32> = {
-        let mut a = vec![0.0; hand.action_len()];
-        for (i, &(lo, hi)) in hand.finger_ranges.iter().enumerate() {
-            a[6 + i] = 2.0 * (0.0 - lo) / (hi - lo) - 1.0;
-        }
-        a
-    };
+    let mut open = vec![0.0; hand.action_len()];
+    hand.finger_actions(&vec![0.0; hand.model.dof()], &mut open[6..]);
     for _ in 0..120 {
         env.step(&open).unwrap();
     }
@@ -209,7 +204,7 @@ fn the_scripted_grasp_lifts_boxes_and_cylinders() {
                 i,
                 step,
                 &env.observations()[i * o_len..(i + 1) * o_len],
-                &hand.layout,
+                &hand,
                 &mut actions[i * a_len..(i + 1) * a_len],
             );
         }

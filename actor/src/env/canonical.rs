@@ -15,7 +15,15 @@ impl YawFrame {
     pub fn identity() -> Self {
         Self { to_canonical: UnitQuaternion::identity() }
     }
+}
 
+impl Default for YawFrame {
+    fn default() -> Self {
+        Self::identity()
+    }
+}
+
+impl YawFrame {
     /// The frame for an object at `object` and a goal hand root at `goal_root` (both world).
     /// When the goal is straight above the object, the goal palm's finger direction (+z of
     /// the palm frame) gives the yaw instead.

@@ -55,6 +55,15 @@ pub struct EnvCounters {
     pub sim_failures: u64,
 }
 
+impl std::ops::AddAssign for EnvCounters {
+    /// Field-wise sum, for totals over environments.
+    fn add_assign(&mut self, other: Self) {
+        self.non_finite_actions += other.non_finite_actions;
+        self.clamped_actions += other.clamped_actions;
+        self.sim_failures += other.sim_failures;
+    }
+}
+
 /// One environment. Holds its own seeded generator: the same seed and the same actions give a
 /// bit-identical trajectory.
 pub struct GraspEnv {
@@ -62,7 +71,7 @@ pub struct GraspEnv {
     pool: Arc<ObjectPool>,
     params: Arc<EnvParams>,
     rng: ChaCha8Rng,
-    world: Option<(usize, Tabletop)>,
+    world: Option<Tabletop>,
     goal_override: Option<Goal>,
     episode: Episode,
     state: SimState,
@@ -78,7 +87,7 @@ struct Episode {
     target: Point3<f32>,
     goal: Option<Goal>,
     goal_links: Vec<Point3<f32>>,
-    yaw: Option<YawFrame>,
+    yaw: YawFrame,
     stats: EpisodeStats,
     prev_action: Vec<f32>,
     prev_tips: Vec<Isometry3<f32>>,
@@ -94,6 +103,7 @@ struct Scratch {
     tips: Vec<Point3<f32>>,
     links_in_object: Vec<Point3<f32>>,
     efforts: Vec<f32>,
+    wrenches: Vec<(Vector3<f32>, Vector3<f32>)>,
 }
 
 impl GraspEnv {
@@ -136,9 +146,9 @@ impl GraspEnv {
         let object = Arc::clone(self.pool.get(index));
         // A fresh world per episode: rapier's contact and solver caches carry history, and an
         // episode must depend only on its seed and its actions (replay re-simulates it).
-        let world = Tabletop::new(&self.hand.model, &object.pieces, &self.params.sim)
-            .map_err(|e| EnvError::Sim { object: object.id.clone(), source: e })?;
-        self.world = Some((index, world));
+        let sim_error = |e| EnvError::Sim { object: object.id.clone(), source: e };
+        let mut world =
+            Tabletop::new(&self.hand.model, &object.pieces, &self.params.sim).map_err(sim_error)?;
         let rotation = random_rotation(&mut self.rng);
         let (low, high) = object
             .mesh
@@ -151,18 +161,17 @@ impl GraspEnv {
         // Settle first, with the hand well out of the way; then place it over the object.
         let parked = Isometry3::translation(0.0, 0.0, self.params.drop_height - low + high + 0.5);
         let zeros = vec![0.0; self.hand.model.dof()];
-        let (_, world) = self.world.as_mut().expect("built above");
-        let sim_error = |e| EnvError::Sim { object: object.id.clone(), source: e };
         world.place(&object_pose, &parked, &zeros).map_err(sim_error)?;
         world.settle(self.params.settle_max_steps).map_err(sim_error)?;
         world.state(&mut self.state);
         let settled = self.state.object;
         let start = Point3::from(settled.translation.vector);
-        let world_vertices: Vec<Point3<f32>> = object.mesh.vertices.iter().map(|v| settled * v).collect();
-        let across = grasp_heading(&world_vertices, &start, self.rng.random_bool(0.5));
         let goal = match &self.goal_override {
             Some(goal) => goal.clone(),
             None => {
+                let world_vertices: Vec<Point3<f32>> =
+                    object.mesh.vertices.iter().map(|v| settled * v).collect();
+                let across = grasp_heading(&world_vertices, &start, self.rng.random_bool(0.5));
                 let grasp = &self.params.default_goal;
                 let top = world_vertices.iter().map(|v| v.z).fold(f32::NEG_INFINITY, f32::max);
                 // Reach so the far edge lies under the fingers' first joints.
@@ -186,9 +195,9 @@ impl GraspEnv {
             (goal_root.translation.vector + Vector3::new(0.0, 0.0, self.params.hand_clearance)).into(),
             goal_root.rotation,
         );
-        let (_, world) = self.world.as_mut().expect("built above");
         world.place(&settled, &start_root, &zeros).map_err(sim_error)?;
         world.state(&mut self.state);
+        self.world = Some(world);
         self.hand.link_poses(&goal.root_in_object, &goal.joints, &mut self.scratch.poses);
         let goal_links = self.scratch.poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
         let yaw = if self.params.canonicalize {
@@ -202,11 +211,11 @@ impl GraspEnv {
             target: start + Vector3::new(0.0, 0.0, self.params.lift_height),
             goal: Some(goal),
             goal_links,
-            yaw: Some(yaw),
+            yaw,
             stats: EpisodeStats::default(),
             prev_action: vec![0.0; self.hand.action_len()],
             prev_tips: Vec::new(),
-            tip_vel: vec![(Vector3::zeros(), Vector3::zeros()); self.hand.tip_links.len()],
+            tip_vel: Vec::new(),
         };
         self.refresh_tips(true);
         Ok(())
@@ -220,8 +229,8 @@ impl GraspEnv {
         if action.len() != hand.action_len() {
             return Err(EnvError::ActionLength { expected: hand.action_len(), got: action.len() });
         }
-        let Some((_, world)) = self.world.as_mut() else { return Err(EnvError::NotReset) };
-        let yaw = self.episode.yaw.unwrap_or_else(YawFrame::identity);
+        let Some(world) = self.world.as_mut() else { return Err(EnvError::NotReset) };
+        let yaw = self.episode.yaw;
         for (dst, &a) in self.scratch.action.iter_mut().zip(action) {
             *dst = if !a.is_finite() {
                 self.counters.non_finite_actions += 1;
@@ -264,17 +273,7 @@ impl GraspEnv {
         let ep = &mut self.episode;
         ep.step += 1;
         ep.stats.episode_return += reward;
-        for (sum, v) in [
-            &mut ep.stats.terms.goal,
-            &mut ep.stats.terms.reach,
-            &mut ep.stats.terms.lift,
-            &mut ep.stats.terms.moving,
-        ]
-        .into_iter()
-        .zip(terms.values())
-        {
-            *sum += v;
-        }
+        ep.stats.terms += terms;
         let distance = (Point3::from(self.state.object.translation.vector) - ep.target).norm();
         let ended = failed || ep.step >= self.params.episode_steps;
         let episode = ended.then(|| EpisodeStats {
@@ -302,7 +301,7 @@ impl GraspEnv {
     pub fn observe_state(&mut self, out: &mut [f32]) {
         let layout = &self.hand.layout;
         debug_assert_eq!(out.len(), layout.len());
-        let yaw = self.episode.yaw.unwrap_or_else(YawFrame::identity);
+        let yaw = self.episode.yaw;
         let s = &self.state;
         let mut put = |field: ObsField, values: &mut dyn Iterator<Item = f32>| {
             for (o, v) in out[layout.range(field)].iter_mut().zip(values) {
@@ -314,7 +313,7 @@ impl GraspEnv {
         // Root efforts are world-frame vectors: canonicalise them like every world quantity;
         // of the joints, the actuated ones (the coupled J0 have no motor of their own).
         let e = &mut self.scratch.efforts;
-        if let Some((_, world)) = &self.world {
+        if let Some(world) = &self.world {
             world.joint_efforts(e);
         }
         let (f, m) =
@@ -322,12 +321,9 @@ impl GraspEnv {
         let fingers = self.hand.actuation.finger_joints().iter().map(|&j| e[6 + j]);
         let mut dof_force = [f.x, f.y, f.z, m.x, m.y, m.z].into_iter().chain(fingers);
         put(ObsField::DofForce, &mut dof_force);
-        let tips: Vec<Isometry3<f32>> = self.episode.prev_tips.iter().map(|p| yaw.pose(p)).collect();
-        put(
-            ObsField::FingertipPos,
-            &mut tips.iter().flat_map(|p| p.translation.vector.into_iter().copied().collect::<Vec<_>>()),
-        );
-        put(ObsField::FingertipRot, &mut tips.iter().flat_map(|p| quat(&p.rotation)));
+        let tips = &self.episode.prev_tips;
+        put(ObsField::FingertipPos, &mut tips.iter().flat_map(|p| xyz(&yaw.vector(&p.translation.vector))));
+        put(ObsField::FingertipRot, &mut tips.iter().flat_map(|p| quat(&yaw.pose(p).rotation)));
         put(
             ObsField::FingertipLinVel,
             &mut self.episode.tip_vel.iter().flat_map(|(v, _)| xyz(&yaw.vector(v))),
@@ -338,17 +334,13 @@ impl GraspEnv {
         );
         // Contact force on each distal link; its torque taken about the link origin as if it
         // acted at the fingertip (the pad is where fingertips touch).
-        let wrenches: Vec<(Vector3<f32>, Vector3<f32>)> = self
-            .hand
-            .tip_links
-            .iter()
-            .zip(&self.episode.prev_tips)
-            .map(|(&l, tip)| {
-                let f = self.world.as_ref().map_or(Vector3::zeros(), |(_, w)| w.contact_force(l));
-                let lever = tip.translation.vector - self.scratch.poses[l].translation.vector;
-                (f, lever.cross(&f))
-            })
-            .collect();
+        let wrenches = &mut self.scratch.wrenches;
+        wrenches.clear();
+        wrenches.extend(self.hand.points.fingertips.iter().zip(tips).map(|(p, tip)| {
+            let f = self.world.as_ref().map_or(Vector3::zeros(), |w| w.contact_force(p.link));
+            let lever = tip.translation.vector - self.scratch.poses[p.link].translation.vector;
+            (f, lever.cross(&f))
+        }));
         put(ObsField::FingertipForce, &mut wrenches.iter().flat_map(|(f, _)| xyz(&yaw.vector(f))));
         put(ObsField::FingertipTorque, &mut wrenches.iter().flat_map(|(_, t)| xyz(&yaw.vector(t))));
         let root = yaw.pose(&s.root);
@@ -394,7 +386,7 @@ impl GraspEnv {
 
     /// The world frame → canonical frame rotation of this episode.
     pub fn yaw_frame(&self) -> YawFrame {
-        self.episode.yaw.unwrap_or_else(YawFrame::identity)
+        self.episode.yaw
     }
 
     /// The object's target position (world).
@@ -406,34 +398,30 @@ impl GraspEnv {
     fn refresh_tips(&mut self, reset: bool) {
         let hand = &self.hand;
         hand.link_poses(&self.state.root, &self.state.joints, &mut self.scratch.poses);
-        let tips: Vec<Isometry3<f32>> = hand
-            .points
-            .fingertips
-            .iter()
-            .map(|p| {
-                let pose = self.scratch.poses[p.link];
-                Isometry3::from_parts(
-                    (pose * nalgebra::convert::<_, Point3<f32>>(p.pos)).coords.into(),
-                    pose.rotation,
-                )
-            })
-            .collect();
         let dt = self.params.sim.control_dt();
-        self.episode.tip_vel = if reset || self.episode.prev_tips.len() != tips.len() {
-            vec![(Vector3::zeros(), Vector3::zeros()); tips.len()]
-        } else {
-            tips.iter()
-                .zip(&self.episode.prev_tips)
-                .map(|(now, before)| {
-                    let v = (now.translation.vector - before.translation.vector) / dt;
-                    let w = (now.rotation * before.rotation.inverse()).scaled_axis() / dt;
-                    (v, w)
-                })
-                .collect()
-        };
+        let ep = &mut self.episode;
+        let n = hand.points.fingertips.len();
+        if reset || ep.prev_tips.len() != n {
+            ep.prev_tips = vec![Isometry3::identity(); n];
+            ep.tip_vel = vec![(Vector3::zeros(), Vector3::zeros()); n];
+        }
         self.scratch.tips.clear();
-        self.scratch.tips.extend(tips.iter().map(|t| Point3::from(t.translation.vector)));
-        self.episode.prev_tips = tips;
+        for ((p, tip), vel) in hand.points.fingertips.iter().zip(&mut ep.prev_tips).zip(&mut ep.tip_vel) {
+            let pose = self.scratch.poses[p.link];
+            let now = Isometry3::from_parts(
+                (pose * nalgebra::convert::<_, Point3<f32>>(p.pos)).coords.into(),
+                pose.rotation,
+            );
+            *vel = if reset {
+                (Vector3::zeros(), Vector3::zeros())
+            } else {
+                let v = (now.translation.vector - tip.translation.vector) / dt;
+                let w = (now.rotation * tip.rotation.inverse()).scaled_axis() / dt;
+                (v, w)
+            };
+            *tip = now;
+            self.scratch.tips.push(Point3::from(now.translation.vector));
+        }
     }
 
     fn reward(&mut self) -> RewardTerms {

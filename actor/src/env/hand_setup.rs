@@ -17,8 +17,6 @@ pub struct HandSetup {
     pub kinematics: Kinematics<f32>,
     /// Fingertips and other point sets.
     pub points: HandPoints,
-    /// The link each fingertip is on (distal links), for orientations and contact wrenches.
-    pub tip_links: Vec<usize>,
     /// The observation layout for this hand.
     pub layout: ObsLayout,
     /// Range (rad) of each finger actuator's joint, in actuator order.
@@ -45,15 +43,7 @@ impl HandSetup {
             .map(|&j| (model.joints[j].lower as f32, model.joints[j].upper as f32))
             .collect();
         let layout = ObsLayout::new(model.dof(), actuation.len(), points.fingertips.len(), obs);
-        Ok(Self {
-            kinematics: Kinematics::new(&model),
-            tip_links: points.fingertips.iter().map(|p| p.link).collect(),
-            actuation,
-            points,
-            layout,
-            finger_ranges,
-            model,
-        })
+        Ok(Self { kinematics: Kinematics::new(&model), actuation, points, layout, finger_ranges, model })
     }
 
     /// Number of actuators (the action length).
@@ -66,6 +56,15 @@ impl HandSetup {
     pub fn finger_targets(&self, actions: &[f32], out: &mut [f32]) {
         for ((o, &a), &(lo, hi)) in out.iter_mut().zip(actions).zip(&self.finger_ranges) {
             *o = lo + (a + 1.0) * 0.5 * (hi - lo);
+        }
+    }
+
+    /// The inverse of [`HandSetup::finger_targets`]: finger actions that command each
+    /// actuated joint to its value in `joints` (one per model joint, rad), clamped to [−1, 1].
+    pub fn finger_actions(&self, joints: &[f32], out: &mut [f32]) {
+        let actuated = self.actuation.finger_joints().iter().zip(&self.finger_ranges);
+        for (o, (&j, &(lo, hi))) in out.iter_mut().zip(actuated) {
+            *o = (2.0 * (joints[j] - lo) / (hi - lo) - 1.0).clamp(-1.0, 1.0);
         }
     }
 

@@ -4,7 +4,7 @@
 //! [`crate::sim::TopDownSqueeze`]) it is the proof that the physics can grasp.
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
-use unidex_common::env::{ObsField, ObsLayout};
+use unidex_common::env::ObsField;
 
 use super::HandSetup;
 use crate::sim::SimParams;
@@ -23,9 +23,8 @@ pub struct ScriptedGrasp {
     lift_height: f32,
     /// Per env: the object's height at the first step (its target is `lift_height` above).
     start_z: Vec<f32>,
-    /// Actuator ranges and their joints, to turn goal joint angles into finger actions.
-    finger_joints: Vec<usize>,
-    finger_ranges: Vec<(f32, f32)>,
+    /// Joint angles of the open hand (all zero).
+    open: Vec<f32>,
 }
 
 impl ScriptedGrasp {
@@ -39,14 +38,13 @@ impl ScriptedGrasp {
             rotation_step: sim.root_rotation_step,
             lift_height,
             start_z: vec![0.0; envs],
-            finger_joints: hand.actuation.finger_joints().to_vec(),
-            finger_ranges: hand.finger_ranges.clone(),
+            open: vec![0.0; hand.model.dof()],
         }
     }
 
     /// The action (one value per actuator) for env `env` at episode step `step`.
-    pub fn act(&mut self, env: usize, step: u32, obs: &[f32], layout: &ObsLayout, out: &mut [f32]) {
-        let read = |f: ObsField| &obs[layout.range(f)];
+    pub fn act(&mut self, env: usize, step: u32, obs: &[f32], hand: &HandSetup, out: &mut [f32]) {
+        let read = |f: ObsField| &obs[hand.layout.range(f)];
         let vector = |f: ObsField| Vector3::from_column_slice(read(f));
         let rotation = |f: ObsField| {
             UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(
@@ -82,9 +80,6 @@ impl ScriptedGrasp {
             }
         }
         out[..6].copy_from_slice(&root);
-        for ((o, &j), &(lo, hi)) in out[6..].iter_mut().zip(&self.finger_joints).zip(&self.finger_ranges) {
-            let angle = if closing { goal_joints[j] } else { 0.0 };
-            *o = (2.0 * (angle - lo) / (hi - lo) - 1.0).clamp(-1.0, 1.0);
-        }
+        hand.finger_actions(if closing { goal_joints } else { &self.open }, &mut out[6..]);
     }
 }

@@ -143,11 +143,11 @@ impl VecEnv {
 
     /// Bad input absorbed, summed over the environments.
     pub fn counters(&self) -> EnvCounters {
-        self.envs.iter().map(GraspEnv::counters).fold(EnvCounters::default(), |a, c| EnvCounters {
-            non_finite_actions: a.non_finite_actions + c.non_finite_actions,
-            clamped_actions: a.clamped_actions + c.clamped_actions,
-            sim_failures: a.sim_failures + c.sim_failures,
-        })
+        let mut total = EnvCounters::default();
+        for env in &self.envs {
+            total += env.counters();
+        }
+        total
     }
 
     /// Environment `i`, to inspect.

@@ -114,6 +114,16 @@ impl RewardTerms {
     }
 }
 
+impl std::ops::AddAssign for RewardTerms {
+    /// Term-wise sum, for episode totals.
+    fn add_assign(&mut self, other: Self) {
+        self.goal += other.goal;
+        self.reach += other.reach;
+        self.lift += other.lift;
+        self.moving += other.moving;
+    }
+}
+
 /// Equations 2–7.
 pub fn reward_terms(x: &RewardInputs<'_>, p: &RewardParams) -> RewardTerms {
     let reach_sum: f32 = x.fingertips.iter().map(|f| (f - x.object).norm()).sum();

@@ -233,7 +233,7 @@ fn rollout(
                 PolicyKind::Random => row.iter_mut().for_each(|a| *a = rng.random_range(-1.0..1.0)),
                 PolicyKind::Scripted => {
                     let step = env.env(i).episode_step();
-                    scripted.act(i, step, &env.observations()[i * o_len..(i + 1) * o_len], &hand.layout, row);
+                    scripted.act(i, step, &env.observations()[i * o_len..(i + 1) * o_len], &hand, row);
                 }
             }
         }

@@ -47,7 +47,8 @@ pub(crate) struct Drive {
     actuation: Actuation,
     /// The 18 finger targets in force (rad), `Actuation` order.
     fingers: Vec<f32>,
-    /// Their expansion to one target per joint (rad).
+    /// Scratch for their expansion to one target per joint (rad); `Hand::targets` holds the
+    /// targets in force.
     joints: Vec<f32>,
     /// The root pose target in force.
     root: Isometry3<f32>,
@@ -61,7 +62,7 @@ impl Drive {
         Self {
             actuation,
             fingers,
-            joints: joints.to_vec(),
+            joints: vec![0.0; joints.len()],
             root: Isometry3::identity(),
             rejected: RejectedInputs::default(),
         }
@@ -75,7 +76,6 @@ impl Drive {
     /// Makes `root` and `joints` (one per joint, in range) the targets in force.
     pub(crate) fn reset(&mut self, root: &Isometry3<f32>, joints: &[f32]) {
         self.root = *root;
-        self.joints.copy_from_slice(joints);
         for (f, &j) in self.fingers.iter_mut().zip(self.actuation.finger_joints()) {
             *f = joints[j];
         }

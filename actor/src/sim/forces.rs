@@ -1,17 +1,23 @@
-//! What pushes on a body: its contact forces, read back from the impulses rapier applied in
-//! the last physics step (impulse / step length = force). Actuator efforts are read from the
-//! joints by `hand.rs`.
+//! Forces read back from the impulses rapier applied in the last physics step: contact
+//! forces here, actuator efforts by `hand.rs` with [`impulse_to_force`].
 
 use nalgebra::Vector3;
 use rapier3d::prelude::{PhysicsWorld, RigidBodyHandle};
 use unidex_common::glam_bridge::vector_from_glam;
 
+/// Joint and friction impulses are kept per solver iteration (rapier's substep): this turns
+/// one into the mean force over the physics step.
+pub(crate) fn impulse_to_force(world: &PhysicsWorld) -> f32 {
+    let p = &world.integration_parameters;
+    p.num_solver_iterations as f32 / p.dt
+}
+
 /// Net contact force (N, world frame) on `body`, from every contact of every collider it has.
 pub(crate) fn contact_force(world: &PhysicsWorld, body: RigidBodyHandle) -> Vector3<f32> {
-    let p = &world.integration_parameters;
     // Normal impulses are summed over the step's solver iterations; the world-frame friction
     // impulse is the last iteration's alone.
-    let (normal_to_force, friction_to_force) = (1.0 / p.dt, p.num_solver_iterations as f32 / p.dt);
+    let (normal_to_force, friction_to_force) =
+        (1.0 / world.integration_parameters.dt, impulse_to_force(world));
     let mut force = Vector3::zeros();
     let Some(rb) = world.bodies.get(body) else {
         return force;

@@ -18,6 +18,7 @@ use unidex_common::hand::{HandModel, JointKind, Kinematics, Primitive};
 
 use super::contacts;
 use super::error::SimError;
+use super::forces::impulse_to_force;
 use super::params::{JointModel, RootDrive, SimParams};
 
 /// Links without inertia in the URDF (pure joint frames) get this much, so no dynamic body is
@@ -332,10 +333,7 @@ impl Hand {
                     (offset.dot(&world_axis), rate.dot(&world_axis))
                 }
                 _ => {
-                    let rel = frame.rotation.inverse() * pose.rotation;
-                    let angle = 2.0 * rel.imag().dot(&joint.axis).atan2(rel.w);
-                    let angle =
-                        if angle > std::f32::consts::PI { angle - std::f32::consts::TAU } else { angle };
+                    let angle = twist_angle(&(frame.rotation.inverse() * pose.rotation), &joint.axis);
                     let rate = vector_from_glam(child.angvel()) - vector_from_glam(parent.angvel());
                     (angle, rate.dot(&world_axis))
                 }
@@ -387,8 +385,7 @@ impl Hand {
                 // A hinge may rotate about its axis but not translate.
                 _ => {
                     let r = rel.rotation;
-                    let about_axis = 2.0 * r.imag().dot(&joint.axis).atan2(r.w);
-                    let twist = UnitQuaternion::from_axis_angle(&joint.axis, about_axis);
+                    let twist = UnitQuaternion::from_axis_angle(&joint.axis, twist_angle(&r, &joint.axis));
                     (rel.translation.vector.norm(), twist.inverse() * r)
                 }
             };
@@ -399,11 +396,11 @@ impl Hand {
     }
 }
 
-/// Joint impulses are kept per solver iteration (rapier's substep): this turns one into the
-/// mean force over the physics step.
-fn impulse_to_force(world: &PhysicsWorld) -> f32 {
-    let p = &world.integration_parameters;
-    p.num_solver_iterations as f32 / p.dt
+/// The angle (rad, in [−π, π]) of `q`'s twist about `axis`. The quaternion's sign is fixed
+/// first (w ≥ 0), so either of its two encodings gives the same angle.
+fn twist_angle(q: &UnitQuaternion<f32>, axis: &Unit<Vector3<f32>>) -> f32 {
+    let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+    2.0 * (s * q.imag().dot(axis)).atan2(s * q.w)
 }
 
 /// The joint between the anchor and the palm.

@@ -6,7 +6,7 @@
 //! | `scene.rs` | the table top at z = 0 and the object from its convex pieces |
 //! | `hand.rs` | the hand in rapier: bodies, colliders, motorised joints, the root anchor |
 //! | `contacts.rs` | collision groups: which hand parts touch each other |
-//! | `forces.rs` | contact wrenches and actuator efforts, from rapier's impulses |
+//! | `forces.rs` | contact forces from rapier's impulses (and the impulse → force scale) |
 //! | `drive.rs` | commands → targets, with non-finite/out-of-range inputs counted ([`RejectedInputs`]) |
 //! | `state.rs` | [`SimState`], the plain-data readout |
 //! | `squeeze.rs` | [`TopDownSqueeze`], the scripted grasp that proves the physics can hold |

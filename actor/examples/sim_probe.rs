@@ -193,10 +193,13 @@ impl Probe {
     }
 
     fn compare(&self, base: &SimParams, steps: usize) -> Result<()> {
+        // The hand-model table of `BENCHMARKS.md` was measured at 2 rapier steps per control
+        // step, before the default integration moved to 1 × 6 ("Integration").
         let with = |joint_model, root_drive, solver_iterations| SimParams {
             joint_model,
             root_drive,
             solver_iterations,
+            substeps: 2,
             ..base.clone()
         };
         let (impulse, fingers, one) =

@@ -51,13 +51,24 @@ pub enum RootDrive {
 pub struct SimParams {
     /// Control steps per simulated second (Hz). Default 60.
     pub control_hz: f32,
-    /// Physics steps per control step. Default 2 (physics at 120 Hz).
+    /// rapier steps (collision detection + solve) per control step. Default 1.
+    ///
+    /// rapier's solver substeps by itself: each of its `solver_iterations` integrates
+    /// velocities and positions over `dt / solver_iterations`. The default integrates six
+    /// times per control step (360 Hz, finer than the MuJoCo reference's 2 × 120 Hz) and
+    /// detects contacts once, with speculative contacts 2 cm ahead. Measured against
+    /// 2 steps × 4 iterations (`BENCHMARKS.md`, "Integration"): 1.4× the speed, the same box
+    /// grasps at scale 0.08, fewer at 0.10.
     pub substeps: u32,
-    /// rapier solver iterations per physics step (`num_solver_iterations`). Default 4.
+    /// rapier solver iterations (= integration substeps) per rapier step
+    /// (`num_solver_iterations`). Default 6.
     pub solver_iterations: u32,
     /// Projected Gauss–Seidel sweeps per solver iteration (`num_internal_pgs_iterations`).
     /// Default 1.
     pub pgs_iterations: u32,
+    /// Position-stabilisation sweeps per solver iteration
+    /// (`num_internal_stabilization_iterations`). Default 1.
+    pub stabilization_iterations: u32,
     /// Start each step's joint impulses from the last step's (`warmstart_joints`).
     /// Default false.
     pub warmstart_joints: bool,
@@ -76,6 +87,13 @@ pub struct SimParams {
     pub hand_friction: f32,
     /// Friction coefficient of the table top. Default 0.5. Pairs combine by the average.
     pub table_friction: f32,
+    /// Natural frequency of the contacts' soft constraints (Hz). Default 30, rapier's.
+    pub contact_frequency: f32,
+    /// Damping ratio of the contacts' soft constraints. Default 10, rapier's.
+    pub contact_damping_ratio: f32,
+    /// Let rapier keep a contact pair's points while the pair moved less than its recycle
+    /// distance (`contact_recycling`). Default true, rapier's.
+    pub contact_recycling: bool,
     /// Distance below which rapier creates (speculative) contacts (m). Default 0.02, rapier's.
     pub contact_prediction: f32,
     /// Finger motor stiffness kp (N·m/rad); damping and force limits come from the hand model
@@ -123,9 +141,10 @@ impl Default for SimParams {
     fn default() -> Self {
         Self {
             control_hz: 60.0,
-            substeps: 2,
-            solver_iterations: 4,
+            substeps: 1,
+            solver_iterations: 6,
             pgs_iterations: 1,
+            stabilization_iterations: 1,
             warmstart_joints: false,
             gravity: 9.81,
             hand_gravity_scale: 0.0,
@@ -133,6 +152,9 @@ impl Default for SimParams {
             object_friction: 2.0,
             hand_friction: 1.0,
             table_friction: 0.5,
+            contact_frequency: 30.0,
+            contact_damping_ratio: 10.0,
+            contact_recycling: true,
             contact_prediction: 0.02,
             finger_stiffness: 1.0,
             finger_armature: 3e-4,
@@ -173,6 +195,8 @@ impl SimParams {
             ("control_hz", self.control_hz),
             ("object_density", self.object_density),
             ("contact_prediction", self.contact_prediction),
+            ("contact_frequency", self.contact_frequency),
+            ("contact_damping_ratio", self.contact_damping_ratio),
             ("finger_stiffness", self.finger_stiffness),
             ("root_stiffness", self.root_stiffness),
             ("root_force_limit", self.root_force_limit),
@@ -229,18 +253,19 @@ mod tests {
     #[test]
     fn defaults_are_the_documented_ones() {
         let p = SimParams::default();
-        assert_eq!((p.control_hz, p.substeps, p.solver_iterations), (60.0, 2, 4));
+        assert_eq!((p.control_hz, p.substeps, p.solver_iterations), (60.0, 1, 6));
         assert_eq!((p.pgs_iterations, p.warmstart_joints), (1, false));
         assert_eq!((p.gravity, p.hand_gravity_scale, p.object_density), (9.81, 0.0, 500.0));
         assert_eq!((p.object_friction, p.hand_friction, p.table_friction), (2.0, 1.0, 0.5));
-        assert_eq!(p.contact_prediction, 0.02);
+        assert_eq!((p.contact_prediction, p.contact_recycling), (0.02, true));
+        assert_eq!((p.contact_frequency, p.contact_damping_ratio, p.stabilization_iterations), (30.0, 10.0, 1));
         assert_eq!((p.finger_stiffness, p.finger_armature, p.limit_margin), (1.0, 3e-4, 0.2));
         assert_eq!((p.joint_model, p.root_drive), (JointModel::Impulse, RootDrive::Weld));
         assert_eq!((p.root_translation_step, p.root_rotation_step), (0.01, 0.05));
         assert_eq!((p.root_stiffness, p.root_damping, p.root_force_limit), (2000.0, 60.0, 30.0));
         assert_eq!((p.root_angular_stiffness, p.root_angular_damping, p.root_torque_limit), (10.0, 0.5, 5.0));
         assert_eq!((p.settle_linear_speed, p.settle_angular_speed, p.settle_rest_steps), (0.005, 0.05, 10));
-        assert!((p.dt() - 1.0 / 120.0).abs() < 1e-9);
+        assert!((p.dt() - 1.0 / 60.0).abs() < 1e-9);
         p.validate().unwrap();
     }
 

@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Vector3};
 use rapier3d::prelude::{
-    FrictionModel, IntegrationParameters, PhysicsWorld, RigidBodyHandle, RigidBodyVelocity, Vector,
+    FrictionModel, IntegrationParameters, SpringCoefficients, PhysicsWorld, RigidBodyHandle, RigidBodyVelocity, Vector,
 };
 use unidex_common::glam_bridge::{isometry_from_pose, isometry_to_pose, vector_from_glam};
 use unidex_common::hand::HandModel;
@@ -68,11 +68,14 @@ impl Tabletop {
             dt: params.dt(),
             num_solver_iterations: params.solver_iterations as usize,
             num_internal_pgs_iterations: params.pgs_iterations as usize,
+            num_internal_stabilization_iterations: params.stabilization_iterations as usize,
             warmstart_joints: params.warmstart_joints,
             // One friction row per contact point: the simplified model (one per manifold) was
             // found too weak to hold a grasp (issue 3).
             friction_model: FrictionModel::Coulomb,
             normalized_prediction_distance: params.contact_prediction,
+            contact_recycling: params.contact_recycling,
+            contact_softness: SpringCoefficients::new(params.contact_frequency, params.contact_damping_ratio),
             ..IntegrationParameters::default()
         };
         scene::add_table(&mut world.bodies, &mut world.colliders, params);

@@ -10,6 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_common::hand::{HandModel, HandSdf, Kinematics, TensorHand, tensor_hand::root_tensors};
+use unidex_learner::{PolicyDims, Ppo, PpoBatch, PpoConfig};
 
 /// `unidex bench ...`
 #[derive(Subcommand)]
@@ -30,6 +31,18 @@ pub enum BenchCommand {
         /// Query points per hand state.
         #[arg(long, default_value_t = 2048)]
         points: usize,
+        #[command(flatten)]
+        common: BenchArgs,
+    },
+    /// One PPO minibatch update of the paper networks (`../shared/bench/ppo_update_torch.py`):
+    /// forward, clipped surrogate + value loss, backward, grad-norm clip, Adam.
+    PpoUpdate {
+        /// Samples in the minibatch.
+        #[arg(long, default_value_t = 2048)]
+        minibatch: usize,
+        /// Also time the update with the paper's PointNet on one object's cloud.
+        #[arg(long)]
+        pointnet: bool,
         #[command(flatten)]
         common: BenchArgs,
     },
@@ -54,14 +67,24 @@ pub struct BenchArgs {
 
 /// Runs a benchmark and prints its JSON line.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
-    let (BenchCommand::Fk { common, .. } | BenchCommand::Sdf { common, .. }) = &cmd;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(common.threads.unwrap_or(0))
-        .build()
-        .context("building the benchmark thread pool")?;
+    let (BenchCommand::Fk { common, .. }
+    | BenchCommand::Sdf { common, .. }
+    | BenchCommand::PpoUpdate { common, .. }) = &cmd;
+    let threads = common.threads.unwrap_or(0);
+    let pool = match cmd {
+        // The learner's own pool: its workers flush denormals, as in training.
+        BenchCommand::PpoUpdate { .. } => unidex_learner::math_pool(threads)?,
+        _ => rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .context("building the benchmark thread pool")?,
+    };
     let out = pool.install(|| match &cmd {
         BenchCommand::Fk { batch, common } => bench_fk(*batch, common),
         BenchCommand::Sdf { batch, points, common } => bench_sdf(*batch, *points, common),
+        BenchCommand::PpoUpdate { minibatch, pointnet, common } => {
+            bench_ppo_update(*minibatch, *pointnet, common)
+        }
     })?;
     println!("{out}");
     Ok(())
@@ -186,4 +209,63 @@ fn bench_sdf(batch: usize, n_points: usize, args: &BenchArgs) -> anyhow::Result<
         "cpu_f32_point_evals_per_sec": evals / cpu,
         "candle_f32_point_evals_per_sec": evals / tensor,
     }))
+}
+
+/// The torch anchor's workload: obs 300 → actor and critic MLPs (1024, 1024, 512, 512) ELU →
+/// 24 / 1, random normal inputs, plain value loss, no entropy bonus.
+fn bench_ppo_update(samples: usize, pointnet: bool, args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
+    let mut cfg = PpoConfig::paper();
+    cfg.clip_value_loss = false;
+    cfg.net.cloud_points = 0;
+    let plain = ms_per_update(cfg.clone(), samples, args)?;
+    let with_pointnet = if pointnet {
+        cfg.net.cloud_points = PpoConfig::paper().net.cloud_points;
+        Some(ms_per_update(cfg, samples, args)?)
+    } else {
+        None
+    };
+    Ok(json!({
+        "bench": "ppo-update",
+        "engine": "unidex-learner (gemm, hand-written backward)",
+        "threads": rayon::current_num_threads(),
+        "minibatch": samples,
+        "updates_timed": args.samples.max(10),
+        "ms_per_update": plain,
+        "ms_per_update_pointnet": with_pointnet,
+        "cloud_points": with_pointnet.map(|_| PpoConfig::paper().net.cloud_points),
+    }))
+}
+
+/// Median milliseconds of single minibatch updates (at least 10, after 3 warm-up updates).
+fn ms_per_update(cfg: PpoConfig, samples: usize, args: &BenchArgs) -> anyhow::Result<f64> {
+    let dims = PolicyDims { state: 300, action: 24 };
+    let points = cfg.net.cloud_points;
+    let mut ppo = Ppo::new(cfg, dims, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut randn =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| unidex_learner::params::normal(&mut rng) as f32).collect() };
+    let batch = PpoBatch {
+        states: randn(samples * dims.state),
+        object: vec![0; samples],
+        clouds: randn(points * 3).into_iter().map(|x| 0.05 * x).collect(),
+        actions: randn(samples * dims.action),
+        log_probs: randn(samples),
+        values: randn(samples),
+        advantages: randn(samples),
+        returns: randn(samples),
+    };
+    let valid = batch.validate(ppo.policy())?;
+    let rows: Vec<usize> = (0..samples).collect();
+    for _ in 0..3 {
+        ppo.train_minibatch(&valid, &rows)?;
+    }
+    let mut ms = (0..args.samples.max(10))
+        .map(|_| {
+            let start = Instant::now();
+            ppo.train_minibatch(&valid, &rows)?;
+            Ok(start.elapsed().as_secs_f64() * 1e3)
+        })
+        .collect::<anyhow::Result<Vec<f64>>>()?;
+    ms.sort_by(f64::total_cmp);
+    Ok(ms[ms.len() / 2])
 }

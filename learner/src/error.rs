@@ -1,0 +1,53 @@
+//! What can go wrong in the learner core.
+
+/// An error from the learner core. Each variant names the thing that was wrong, so a refused
+/// batch or checkpoint can be logged and counted without reading our code.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    /// A batch tensor holds NaN or ±Inf; the batch was refused before it reached the weights.
+    #[error("batch tensor `{tensor}` has a non-finite value {value} at flat index {index}")]
+    NonFinite {
+        /// Which tensor, e.g. `advantages`.
+        tensor: &'static str,
+        /// The first offending element.
+        index: usize,
+        /// Its value.
+        value: f32,
+    },
+    /// The gradient of a minibatch was not finite; the step was skipped, weights untouched.
+    #[error("non-finite gradient (norm {norm}); the optimiser step was skipped")]
+    NonFiniteGradient {
+        /// The global gradient norm.
+        norm: f32,
+    },
+    /// An argument or a stored tensor has the wrong size.
+    #[error("shape mismatch: {what}: expected {expected}, got {got}")]
+    Shape {
+        /// Which argument or tensor.
+        what: String,
+        /// What the network needs.
+        expected: String,
+        /// What was given.
+        got: String,
+    },
+    /// Safetensors bytes that do not decode or lack a tensor the network needs.
+    #[error("safetensors {what}: {reason}")]
+    Safetensors {
+        /// Which file or tensor.
+        what: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Not a preset name.
+    #[error("unknown preset {0:?} (expected paper, cpu or smoke)")]
+    UnknownPreset(String),
+    /// The math thread pool could not be built.
+    #[error("cannot build the math thread pool: {0}")]
+    ThreadPool(String),
+}
+
+impl LearnerError {
+    pub(crate) fn shape(what: impl Into<String>, expected: impl ToString, got: impl ToString) -> Self {
+        Self::Shape { what: what.into(), expected: expected.to_string(), got: got.to_string() }
+    }
+}

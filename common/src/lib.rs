@@ -9,9 +9,11 @@
 //!   convex decomposition, surface point clouds, splits and manifests.
 //! - [`glam_bridge`]: the one place where nalgebra values meet parry/rapier's glam types.
 //! - [`env`]: what the grasping environment means: observation layout, reward, goals.
+//! - [`msg`]: the wire — the key expressions of a run and every message schema.
 #![deny(missing_docs)]
 
 pub mod env;
 pub mod glam_bridge;
 pub mod hand;
+pub mod msg;
 pub mod objects;

@@ -5,7 +5,9 @@
 //!
 //! - [`sim`]: the physics of one tabletop world (table, object, hand) on rapier.
 //! - [`env`]: the grasping task on top of it: episodes, observations, rewards, N in parallel.
+//! - [`worker`]: the actor role over zenoh: weights in, rollout chunks out.
 #![deny(missing_docs)]
 
 pub mod env;
 pub mod sim;
+pub mod worker;

@@ -33,6 +33,77 @@ enum Command {
     /// Measure speed; prints one JSON line per benchmark.
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
+    /// Train the PPO teacher in one process: the learner and its actors on one zenoh session
+    /// (peer mode, no router), the bundled hand and objects. The embedded default.
+    Train {
+        /// The run's id: every key is under `unidex/<run>/`.
+        #[arg(long, default_value = "local")]
+        run: String,
+        /// Actor threads.
+        #[arg(long, default_value_t = 1)]
+        actors: usize,
+        /// Environments per actor.
+        #[arg(long, default_value_t = 64)]
+        envs: usize,
+        #[command(flatten)]
+        learner: cmd::roles::LearnerArgs,
+        #[command(flatten)]
+        objects: cmd::env::EnvArgs,
+        /// Print each update's metrics as a JSON line on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The learner role: PPO on the rollout chunks of a run's actors; publishes weights after
+    /// every update and metrics with them; checkpoints.
+    Learner {
+        /// The run's id.
+        #[arg(long)]
+        run: String,
+        #[command(flatten)]
+        net: cmd::roles::NetArgs,
+        #[command(flatten)]
+        learner: cmd::roles::LearnerArgs,
+    },
+    /// The actor role: a stateless worker that waits for weights, steps its environments and
+    /// publishes rollout chunks. Start and kill any number.
+    Actor {
+        /// The run's id.
+        #[arg(long)]
+        run: String,
+        /// This actor's id [default: actor-<pid>].
+        #[arg(long)]
+        id: Option<String>,
+        /// Environments stepped in parallel.
+        #[arg(long, default_value_t = 16)]
+        envs: usize,
+        /// Stop after this many chunks.
+        #[arg(long)]
+        max_chunks: Option<u64>,
+        #[command(flatten)]
+        net: cmd::roles::NetArgs,
+        #[command(flatten)]
+        objects: cmd::env::EnvArgs,
+    },
+    /// A live table of a run's metrics.
+    Metrics {
+        /// The run's id.
+        #[arg(long)]
+        run: String,
+        #[command(flatten)]
+        net: cmd::roles::NetArgs,
+        /// One JSON object per line instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Also write the rows into this CSV file.
+        #[arg(long)]
+        csv: Option<std::path::PathBuf>,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+        /// Fail if no message comes for this many seconds.
+        #[arg(long)]
+        timeout: Option<f64>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -44,6 +115,16 @@ fn main() -> ExitCode {
         Command::Objects(c) => cmd::objects::run(c),
         Command::Env(c) => cmd::env::run(c),
         Command::Bench(c) => cmd::bench::run(c),
+        Command::Train { run, actors, envs, learner, objects, json } => {
+            cmd::roles::train(&run, actors, envs, &learner, &objects, json)
+        }
+        Command::Learner { run, net, learner } => cmd::roles::learner(&run, &net, &learner),
+        Command::Actor { run, id, envs, max_chunks, net, objects } => {
+            cmd::roles::actor(&run, id, envs, max_chunks, &net, &objects)
+        }
+        Command::Metrics { run, net, json, csv, count, timeout } => {
+            cmd::metrics::run(&run, &net, json, csv.as_ref(), count, timeout)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,6 +13,8 @@
 //! - [`adam`]: Adam over the flat parameter buffer, with exportable moments.
 //! - [`params`]: named tensors over one flat buffer; orthogonal initialisation.
 //! - [`threads`]: the math thread pool, with denormals flushed to zero.
+//! - [`trainer`]: the learner role over zenoh: rollout chunks in, weights and metrics out.
+//! - [`checkpoint`]: weights, optimiser state and counters on disk, written atomically.
 //!
 //! The networks' forward and backward are written out by hand over `gemm` (`mlp`, `kernels`):
 //! candle 0.11's autograd took 3–5× longer than PyTorch for the paper's update (BENCHMARKS.md),
@@ -39,6 +41,7 @@
 #![deny(missing_docs)]
 
 pub mod adam;
+pub mod checkpoint;
 mod error;
 pub mod gae;
 mod kernels;
@@ -49,6 +52,7 @@ pub mod policy;
 pub mod ppo;
 pub mod presets;
 pub mod threads;
+pub mod trainer;
 
 pub use adam::Adam;
 pub use error::LearnerError;

@@ -24,6 +24,9 @@ pub struct PpoConfig {
     pub gae_lambda: f32,
     /// Environment steps per rollout chunk and env (the horizon). Default 8.
     pub horizon: usize,
+    /// Samples (steps × envs, over all actors) gathered before each update. Default 8192
+    /// (the reference's 1024 envs × 8 steps would be 8192 × 8; a CPU run cannot wait that long).
+    pub samples_per_update: usize,
     /// Passes over each batch. Default 5.
     pub epochs: usize,
     /// Minibatches per pass. Default 4.
@@ -106,6 +109,7 @@ impl Default for PpoConfig {
             gamma: 0.96,
             gae_lambda: 0.95,
             horizon: 8,
+            samples_per_update: 8192,
             epochs: 5,
             minibatches: 4,
             clip_range: 0.2,
@@ -141,6 +145,7 @@ impl PpoConfig {
     pub fn cpu() -> Self {
         Self {
             preset: "cpu".into(),
+            samples_per_update: 2048,
             net: NetConfig {
                 actor_hidden: vec![256, 256, 128],
                 critic_hidden: vec![256, 256, 128],
@@ -156,6 +161,7 @@ impl PpoConfig {
     pub fn smoke() -> Self {
         Self {
             preset: "smoke".into(),
+            samples_per_update: 64,
             epochs: 2,
             minibatches: 2,
             net: NetConfig {

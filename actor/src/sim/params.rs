@@ -258,7 +258,10 @@ mod tests {
         assert_eq!((p.gravity, p.hand_gravity_scale, p.object_density), (9.81, 0.0, 500.0));
         assert_eq!((p.object_friction, p.hand_friction, p.table_friction), (2.0, 1.0, 0.5));
         assert_eq!((p.contact_prediction, p.contact_recycling), (0.02, true));
-        assert_eq!((p.contact_frequency, p.contact_damping_ratio, p.stabilization_iterations), (30.0, 10.0, 1));
+        assert_eq!(
+            (p.contact_frequency, p.contact_damping_ratio, p.stabilization_iterations),
+            (30.0, 10.0, 1)
+        );
         assert_eq!((p.finger_stiffness, p.finger_armature, p.limit_margin), (1.0, 3e-4, 0.2));
         assert_eq!((p.joint_model, p.root_drive), (JointModel::Impulse, RootDrive::Weld));
         assert_eq!((p.root_translation_step, p.root_rotation_step), (0.01, 0.05));

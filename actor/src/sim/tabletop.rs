@@ -2,7 +2,8 @@
 
 use nalgebra::{Isometry3, Vector3};
 use rapier3d::prelude::{
-    FrictionModel, IntegrationParameters, SpringCoefficients, PhysicsWorld, RigidBodyHandle, RigidBodyVelocity, Vector,
+    FrictionModel, IntegrationParameters, PhysicsWorld, RigidBodyHandle, RigidBodyVelocity,
+    SpringCoefficients, Vector,
 };
 use unidex_common::glam_bridge::{isometry_from_pose, isometry_to_pose, vector_from_glam};
 use unidex_common::hand::HandModel;

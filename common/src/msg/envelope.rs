@@ -4,7 +4,8 @@
 use std::collections::{BTreeMap, HashMap};
 use std::str::FromStr;
 
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+pub use safetensors::tensor::Dtype;
+use safetensors::tensor::{SafeTensors, TensorView};
 
 use super::{MsgError, SCHEMA_VERSION};
 
@@ -32,6 +33,15 @@ pub enum Array {
         /// Values, row-major.
         data: Vec<u32>,
     },
+    /// Any safetensors element type, as little-endian bytes (passed through unread).
+    Raw {
+        /// Element type.
+        dtype: Dtype,
+        /// Dimensions.
+        shape: Vec<usize>,
+        /// The bytes.
+        data: Vec<u8>,
+    },
 }
 
 impl Array {
@@ -40,12 +50,16 @@ impl Array {
             Self::F32 { .. } => Dtype::F32,
             Self::U8 { .. } => Dtype::U8,
             Self::U32 { .. } => Dtype::U32,
+            Self::Raw { dtype, .. } => *dtype,
         }
     }
 
     fn shape(&self) -> &[usize] {
         match self {
-            Self::F32 { shape, .. } | Self::U8 { shape, .. } | Self::U32 { shape, .. } => shape,
+            Self::F32 { shape, .. }
+            | Self::U8 { shape, .. }
+            | Self::U32 { shape, .. }
+            | Self::Raw { shape, .. } => shape,
         }
     }
 
@@ -53,7 +67,7 @@ impl Array {
     fn bytes(&self) -> Vec<u8> {
         match self {
             Self::F32 { data, .. } => data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-            Self::U8 { data, .. } => data.clone(),
+            Self::U8 { data, .. } | Self::Raw { data, .. } => data.clone(),
             Self::U32 { data, .. } => data.iter().flat_map(|v| v.to_le_bytes()).collect(),
         }
     }
@@ -114,7 +128,8 @@ impl Envelope {
     /// Opens `bytes` as a message of `schema`: refuses anything that is not safetensors, of
     /// another schema, or of another schema version.
     pub fn open<'a>(bytes: &'a [u8], schema: &'static str) -> Result<Opened<'a>, MsgError> {
-        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| MsgError::Undecodable(e.to_string()))?;
+        let (_, header) =
+            SafeTensors::read_metadata(bytes).map_err(|e| MsgError::Undecodable(e.to_string()))?;
         let meta = header.metadata().clone().unwrap_or_default();
         let found = meta.get("schema").cloned().unwrap_or_default();
         if found != schema {
@@ -184,8 +199,10 @@ impl Opened<'_> {
     }
 
     fn raw(&self, name: &str, dtype: Dtype, shape: &[usize]) -> Result<&[u8], MsgError> {
-        let view =
-            self.tensors.tensor(name).map_err(|_| MsgError::Field { schema: self.schema, field: name.to_owned() })?;
+        let view = self
+            .tensors
+            .tensor(name)
+            .map_err(|_| MsgError::Field { schema: self.schema, field: name.to_owned() })?;
         if view.dtype() != dtype || view.shape() != shape {
             return Err(MsgError::Shape {
                 schema: self.schema,
@@ -230,7 +247,10 @@ mod tests {
         let e = Envelope::open(&old, "unidex.test").err().unwrap();
         assert!(e.to_string().contains("schema version 0"), "{e}");
         assert!(matches!(Envelope::open(b"hello", "unidex.test"), Err(MsgError::Undecodable(_))));
-        assert!(matches!(Envelope::open(&bytes[..bytes.len() - 3], "unidex.test"), Err(MsgError::Undecodable(_))));
+        assert!(matches!(
+            Envelope::open(&bytes[..bytes.len() - 3], "unidex.test"),
+            Err(MsgError::Undecodable(_))
+        ));
     }
 
     #[test]

@@ -2,8 +2,8 @@
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
-use super::envelope::{Array, Envelope};
 use super::MsgError;
+use super::envelope::{Array, Envelope};
 use crate::env::Goal;
 
 const SCHEMA: &str = "unidex.goals";
@@ -31,7 +31,8 @@ impl GoalsMsg {
                 found: format!("{} in goal {bad}", self.goals[bad].joints.len()),
             });
         }
-        let translation = self.goals.iter().flat_map(|goal| goal.root_in_object.translation.vector.iter().copied());
+        let translation =
+            self.goals.iter().flat_map(|goal| goal.root_in_object.translation.vector.iter().copied());
         let rotation = self.goals.iter().flat_map(|goal| {
             let q = goal.root_in_object.rotation;
             [q.w, q.i, q.j, q.k]
@@ -40,10 +41,13 @@ impl GoalsMsg {
             .field("object", &self.object)
             .array("translation", Array::F32 { shape: vec![g, 3], data: translation.collect() })
             .array("rotation", Array::F32 { shape: vec![g, 4], data: rotation.collect() })
-            .array("joints", Array::F32 {
-                shape: vec![g, j],
-                data: self.goals.iter().flat_map(|goal| goal.joints.iter().copied()).collect(),
-            })
+            .array(
+                "joints",
+                Array::F32 {
+                    shape: vec![g, j],
+                    data: self.goals.iter().flat_map(|goal| goal.joints.iter().copied()).collect(),
+                },
+            )
             .encode()
     }
 
@@ -62,7 +66,12 @@ impl GoalsMsg {
             .map(|i| Goal {
                 root_in_object: Isometry3::from_parts(
                     Translation3::new(t[3 * i], t[3 * i + 1], t[3 * i + 2]),
-                    UnitQuaternion::from_quaternion(Quaternion::new(r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3])),
+                    UnitQuaternion::from_quaternion(Quaternion::new(
+                        r[4 * i],
+                        r[4 * i + 1],
+                        r[4 * i + 2],
+                        r[4 * i + 3],
+                    )),
                 ),
                 joints: joints[i * j..(i + 1) * j].to_vec(),
             })
@@ -87,7 +96,12 @@ mod tests {
         let msg = GoalsMsg { object: "box-000-s0.10".into(), goals: vec![goal.clone(), goal] };
         let back = GoalsMsg::decode(&msg.encode().unwrap()).unwrap();
         assert_eq!(back.object, msg.object);
-        assert!((back.goals[1].root_in_object.translation.vector - msg.goals[1].root_in_object.translation.vector).norm() < 1e-7);
+        assert!(
+            (back.goals[1].root_in_object.translation.vector
+                - msg.goals[1].root_in_object.translation.vector)
+                .norm()
+                < 1e-7
+        );
         assert!(back.goals[0].root_in_object.rotation.angle_to(&msg.goals[0].root_in_object.rotation) < 1e-6);
     }
 }

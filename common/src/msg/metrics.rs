@@ -86,7 +86,11 @@ impl Metrics {
         }
         let version = head.schema_version.unwrap_or_default();
         if version != SCHEMA_VERSION {
-            return Err(MsgError::Version { schema: SCHEMA, found: version.to_string(), expected: SCHEMA_VERSION });
+            return Err(MsgError::Version {
+                schema: SCHEMA,
+                found: version.to_string(),
+                expected: SCHEMA_VERSION,
+            });
         }
         serde_json::from_slice(bytes).map_err(|e| MsgError::Field { schema: SCHEMA, field: e.to_string() })
     }

@@ -22,7 +22,7 @@ mod metrics;
 mod rollout;
 mod weights;
 
-pub use envelope::{Array, Envelope};
+pub use envelope::{Array, Dtype, Envelope, Opened};
 pub use error::MsgError;
 pub use goals::GoalsMsg;
 pub use keys::Keys;

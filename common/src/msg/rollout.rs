@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::envelope::{Array, Envelope};
 use super::MsgError;
+use super::envelope::{Array, Envelope};
 use crate::env::RewardTerms;
 
 const SCHEMA: &str = "unidex.rollout";
@@ -66,10 +66,6 @@ pub struct RolloutChunk {
 /// One finished episode, for the learner's success rate and returns.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeSummary {
-    /// Index into the chunk's environments.
-    pub env: u32,
-    /// The object's id.
-    pub object: String,
     /// Sum of rewards.
     pub episode_return: f32,
     /// Sums of the reward terms, in [`RewardTerms::NAMES`] order.
@@ -89,10 +85,8 @@ impl RolloutChunk {
         let f32s = |shape: Vec<usize>, data: &[f32]| Array::F32 { shape, data: data.to_vec() };
         let u8s = |data: &[u8]| Array::U8 { shape: vec![t, n], data: data.to_vec() };
         let k = self.clouds.len() / (3 * self.cloud_points.max(1));
-        let episodes = serde_json::to_string(&self.episodes).map_err(|e| MsgError::Field {
-            schema: SCHEMA,
-            field: format!("episodes ({e})"),
-        })?;
+        let episodes = serde_json::to_string(&self.episodes)
+            .map_err(|e| MsgError::Field { schema: SCHEMA, field: format!("episodes ({e})") })?;
         Envelope::new(SCHEMA)
             .field("actor", &self.actor)
             .field("policy_version", self.policy_version)
@@ -123,7 +117,8 @@ impl RolloutChunk {
     pub fn decode(bytes: &[u8]) -> Result<Self, MsgError> {
         let m = Envelope::open(bytes, SCHEMA)?;
         let (t, n): (usize, usize) = (m.field("steps")?, m.field("envs")?);
-        let (d, a, p): (usize, usize, usize) = (m.field("obs_dim")?, m.field("action_dim")?, m.field("cloud_points")?);
+        let (d, a, p): (usize, usize, usize) =
+            (m.field("obs_dim")?, m.field("action_dim")?, m.field("cloud_points")?);
         let k = m.shape("clouds")?.first().copied().unwrap_or(0);
         let flags = |name: &str| -> Result<Vec<u8>, MsgError> {
             let v = m.u8s(name, &[t, n])?;
@@ -159,15 +154,15 @@ impl RolloutChunk {
             bootstrap: m.f32s("bootstrap", &[t, n])?,
             episodes: m.json("episodes")?,
         };
-        if p > 0 {
-            if let Some(i) = chunk.cloud_index.iter().position(|&c| c as usize >= k) {
-                return Err(MsgError::Shape {
-                    schema: SCHEMA,
-                    tensor: "cloud_index".into(),
-                    expected: format!("indices below {k}"),
-                    found: format!("{} at index {i}", chunk.cloud_index[i]),
-                });
-            }
+        if p > 0
+            && let Some(i) = chunk.cloud_index.iter().position(|&c| c as usize >= k)
+        {
+            return Err(MsgError::Shape {
+                schema: SCHEMA,
+                tensor: "cloud_index".into(),
+                expected: format!("indices below {k}"),
+                found: format!("{} at index {i}", chunk.cloud_index[i]),
+            });
         }
         Ok(chunk)
     }
@@ -207,8 +202,6 @@ pub(crate) mod tests {
             truncated: vec![0, 0, 1, 0, 0, 0],
             bootstrap: seq(t * n),
             episodes: vec![EpisodeSummary {
-                env: 0,
-                object: "box-000-s0.10".into(),
                 episode_return: 12.5,
                 terms: [1.0, 2.0, 3.0, 4.0],
                 length: 200,

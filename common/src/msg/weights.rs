@@ -2,22 +2,24 @@
 
 use safetensors::tensor::SafeTensors;
 
-use super::envelope::{Array, Envelope};
 use super::MsgError;
+use super::envelope::{Array, Envelope};
 
 const SCHEMA: &str = "unidex.weights";
 
 /// A policy version. The message is itself a safetensors file of the network's tensors
-/// (names as the policy documents them) with `version` and `config_hash` in its metadata,
-/// so a received message can be saved and opened in Python as it is.
+/// (names as the policy documents them) with `version`, `config` and `config_hash` in its
+/// metadata, so a received message can be saved and opened in Python as it is, and a stateless
+/// actor can build the network from the message alone.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WeightsMsg {
     /// Monotonic version: the learner's update count.
     pub version: u64,
-    /// Hash of the network and observation configuration the weights belong to; an actor
-    /// whose own configuration hashes differently refuses them.
+    /// The learner's configuration (JSON) the networks are built from.
+    pub config: String,
+    /// Hash of `config`; a reader checks it against the `config` it got.
     pub config_hash: String,
-    /// The weights: a safetensors file (its own metadata, if any, is dropped on encode).
+    /// The weights: a safetensors file (its own metadata is kept beside the message's).
     pub tensors: Vec<u8>,
 }
 
@@ -25,20 +27,23 @@ impl WeightsMsg {
     /// The message bytes.
     pub fn encode(&self) -> Result<Vec<u8>, MsgError> {
         let st = SafeTensors::deserialize(&self.tensors).map_err(|e| MsgError::Undecodable(e.to_string()))?;
-        let mut envelope =
-            Envelope::new(SCHEMA).field("version", self.version).field("config_hash", &self.config_hash);
-        for (name, view) in st.tensors() {
-            if view.dtype() != safetensors::Dtype::F32 {
-                return Err(MsgError::Shape {
-                    schema: SCHEMA,
-                    tensor: name,
-                    expected: "F32".into(),
-                    found: format!("{:?}", view.dtype()),
-                });
+        let (_, header) =
+            SafeTensors::read_metadata(&self.tensors).map_err(|e| MsgError::Undecodable(e.to_string()))?;
+        let mut envelope = Envelope::new(SCHEMA);
+        // The network's own metadata (its format tag) stays, so the message loads as it is.
+        for (k, v) in header.metadata().iter().flatten() {
+            if k != "schema" && k != "schema_version" {
+                envelope = envelope.field(k, v);
             }
-            let shape = view.shape().to_vec();
-            let data = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
-            envelope = envelope.array(&name, Array::F32 { shape, data });
+        }
+        let mut envelope = envelope
+            .field("version", self.version)
+            .field("config", &self.config)
+            .field("config_hash", &self.config_hash);
+        for (name, view) in st.tensors() {
+            let raw =
+                Array::Raw { dtype: view.dtype(), shape: view.shape().to_vec(), data: view.data().to_vec() };
+            envelope = envelope.array(&name, raw);
         }
         envelope.encode()
     }
@@ -46,7 +51,12 @@ impl WeightsMsg {
     /// Reads a weights message; the tensors are the message bytes themselves.
     pub fn decode(bytes: &[u8]) -> Result<Self, MsgError> {
         let m = Envelope::open(bytes, SCHEMA)?;
-        Ok(Self { version: m.field("version")?, config_hash: m.field("config_hash")?, tensors: bytes.to_vec() })
+        Ok(Self {
+            version: m.field("version")?,
+            config: m.field("config")?,
+            config_hash: m.field("config_hash")?,
+            tensors: bytes.to_vec(),
+        })
     }
 }
 
@@ -60,7 +70,7 @@ mod tests {
             .array("w", Array::F32 { shape: vec![2], data: vec![0.25, -1.0] })
             .encode()
             .unwrap();
-        let msg = WeightsMsg { version: 3, config_hash: "abc".into(), tensors: inner };
+        let msg = WeightsMsg { version: 3, config: "{}".into(), config_hash: "abc".into(), tensors: inner };
         let back = WeightsMsg::decode(&msg.encode().unwrap()).unwrap();
         assert_eq!((back.version, back.config_hash.as_str()), (3, "abc"));
         let st = SafeTensors::deserialize(&back.tensors).unwrap();

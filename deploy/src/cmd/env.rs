@@ -92,7 +92,7 @@ pub struct EnvArgs {
 }
 
 impl EnvArgs {
-    fn env_params(&self) -> anyhow::Result<EnvParams> {
+    pub(crate) fn env_params(&self) -> anyhow::Result<EnvParams> {
         let mut params = match &self.params {
             Some(path) => {
                 let text =
@@ -106,7 +106,7 @@ impl EnvArgs {
         Ok(params)
     }
 
-    fn pool(&self) -> anyhow::Result<ObjectPool> {
+    pub(crate) fn pool(&self) -> anyhow::Result<ObjectPool> {
         let manifest = match &self.manifest {
             Some(path) => Manifest::load(path)?,
             None => bundled_set(),

@@ -3,4 +3,6 @@
 pub mod bench;
 pub mod env;
 pub mod hand;
+pub mod metrics;
 pub mod objects;
+pub mod roles;

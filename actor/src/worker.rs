@@ -1,0 +1,298 @@
+//! The actor role: a stateless worker. It waits for the learner's weights, builds its
+//! environments to match them, steps them with the newest policy, publishes a rollout chunk
+//! every `horizon` steps and takes newer weights between chunks. It keeps nothing on disk:
+//! kill it any time, start more any time.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{Context, anyhow};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use unidex_common::env::RewardTerms;
+use unidex_common::msg::{EpisodeSummary, Keys, RolloutChunk, WeightsMsg};
+use unidex_learner::{ActorCritic, Observations, PolicyDims, PpoConfig};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
+
+use crate::env::{EnvParams, HandSetup, ObjectPool, VecEnv};
+
+/// How an actor runs.
+#[derive(Clone, Debug)]
+pub struct WorkerConfig {
+    /// The actor's id: its rollout key and liveliness token end with it.
+    pub id: String,
+    /// Environments stepped in parallel.
+    pub envs: usize,
+    /// The environments' parameters; the observation's cloud size is taken from the learner's
+    /// configuration when the first weights arrive.
+    pub env: EnvParams,
+    /// Stop after this many chunks (`None`: until stopped).
+    pub max_chunks: Option<u64>,
+}
+
+/// What an actor did, when it stops.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct WorkerStats {
+    /// Chunks published.
+    pub chunks: u64,
+    /// Weights versions taken.
+    pub weights_taken: u64,
+    /// Weights messages refused (undecodable, other schema/version, wrong shapes).
+    pub weights_refused: u64,
+}
+
+/// The policy an actor acts with: the network, its version and the configuration it came with.
+struct Acting {
+    policy: ActorCritic,
+    version: u64,
+    config_hash: String,
+}
+
+/// Runs an actor on `session` until `stop` is set (or `max_chunks`). Needs the run's
+/// learner to publish weights; until then it waits, announcing itself.
+pub fn run(
+    session: &zenoh::Session,
+    keys: &Keys,
+    cfg: &WorkerConfig,
+    pool: Arc<ObjectPool>,
+    stop: &AtomicBool,
+) -> anyhow::Result<WorkerStats> {
+    let zerr = |e: zenoh::Error| anyhow!(e);
+    let _token = session.liveliness().declare_token(keys.actor_token(&cfg.id)?).wait().map_err(zerr)?;
+    let weights = session.declare_subscriber(keys.weights()).wait().map_err(zerr)?;
+    // Chunks are large: the default (drop) congestion control loses them under load.
+    let publisher = session
+        .declare_publisher(keys.rollouts(&cfg.id)?)
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(zerr)?;
+    let mut stats = WorkerStats::default();
+    tracing::info!(actor = %cfg.id, "waiting for weights");
+
+    // The first weights decide the networks and so the observation.
+    let (first, ppo) = loop {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(stats);
+        }
+        let Ok(Some(sample)) = weights.recv_timeout(Duration::from_millis(100)) else { continue };
+        match read_weights(&sample) {
+            Ok(found) => break found,
+            Err(e) => {
+                stats.weights_refused += 1;
+                tracing::warn!(actor = %cfg.id, "refused weights: {e:#}");
+            }
+        }
+    };
+    let mut env_params = cfg.env.clone();
+    env_params.obs.cloud_points = ppo.net.cloud_points;
+    env_params.obs.point_cloud = ppo.net.cloud_points > 0;
+    let hand = Arc::new(HandSetup::shadow_hand(&env_params.obs)?);
+    let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
+    let mut env = VecEnv::new(cfg.envs, Arc::clone(&hand), pool, env_params.clone())?;
+    let mut acting =
+        Acting { policy: ActorCritic::new(&ppo, dims, 0), version: 0, config_hash: String::new() };
+    take(&mut acting, &first).context("the first weights do not fit this actor's environment")?;
+    stats.weights_taken += 1;
+    tracing::info!(actor = %cfg.id, version = acting.version, envs = cfg.envs, "acting");
+
+    let mut rng = ChaCha8Rng::seed_from_u64(env_params.seed ^ 0xac70);
+    let mut features = FeatureCache::default();
+    while !stop.load(Ordering::Relaxed) && cfg.max_chunks.is_none_or(|m| stats.chunks < m) {
+        // Newest weights first; older or foreign ones are skipped.
+        while let Ok(Some(sample)) = weights.try_recv() {
+            let newer = read_weights(&sample).and_then(|(w, _)| {
+                if w.version > acting.version { take(&mut acting, &w).map(|()| true) } else { Ok(false) }
+            });
+            match newer {
+                Ok(true) => {
+                    stats.weights_taken += 1;
+                    features.clear();
+                }
+                Ok(false) => {}
+                Err(e) => {
+                    stats.weights_refused += 1;
+                    tracing::warn!(actor = %cfg.id, "refused weights: {e:#}");
+                }
+            }
+        }
+        let chunk = collect(&mut env, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng)?;
+        publisher.put(chunk.encode()?).wait().map_err(zerr)?;
+        stats.chunks += 1;
+    }
+    Ok(stats)
+}
+
+/// Decodes a weights message and its configuration, checking the hash.
+fn read_weights(sample: &Sample) -> anyhow::Result<(WeightsMsg, PpoConfig)> {
+    let w = WeightsMsg::decode(&sample.payload().to_bytes())?;
+    let cfg: PpoConfig = serde_json::from_str(&w.config).context("the weights' configuration")?;
+    anyhow::ensure!(cfg.hash() == w.config_hash, "the weights' configuration does not match its hash");
+    Ok((w, cfg))
+}
+
+/// Loads `w` into the acting policy; a configuration other than the first one's is refused
+/// (the environments were built for that one).
+fn take(acting: &mut Acting, w: &WeightsMsg) -> anyhow::Result<()> {
+    if !acting.config_hash.is_empty() && acting.config_hash != w.config_hash {
+        anyhow::bail!(
+            "weights of another configuration ({} instead of {})",
+            w.config_hash,
+            acting.config_hash
+        );
+    }
+    acting.policy.load_safetensors(&w.tensors)?;
+    acting.version = w.version;
+    acting.config_hash.clone_from(&w.config_hash);
+    Ok(())
+}
+
+/// PointNet features per object for the weights in use (the cloud is constant per object).
+#[derive(Default)]
+struct FeatureCache {
+    by_object: HashMap<String, Vec<f32>>,
+}
+
+impl FeatureCache {
+    fn clear(&mut self) {
+        self.by_object.clear();
+    }
+
+    fn get(&mut self, policy: &ActorCritic, object: &str, cloud: &[f32]) -> anyhow::Result<&[f32]> {
+        if !self.by_object.contains_key(object) {
+            let f = policy.object_features(cloud)?;
+            self.by_object.insert(object.to_owned(), f);
+        }
+        Ok(&self.by_object[object])
+    }
+}
+
+/// The distinct objects a chunk has seen: their clouds and features, by chunk index.
+#[derive(Default)]
+struct ChunkObjects {
+    index: HashMap<String, u32>,
+    clouds: Vec<f32>,
+    features: Vec<f32>,
+}
+
+impl ChunkObjects {
+    fn index_of(
+        &mut self,
+        object: &str,
+        cloud: &[f32],
+        policy: &ActorCritic,
+        cache: &mut FeatureCache,
+    ) -> anyhow::Result<u32> {
+        if let Some(&k) = self.index.get(object) {
+            return Ok(k);
+        }
+        let k = self.index.len() as u32;
+        self.clouds.extend_from_slice(cloud);
+        self.features.extend_from_slice(cache.get(policy, object, cloud)?);
+        self.index.insert(object.to_owned(), k);
+        Ok(k)
+    }
+}
+
+/// `horizon` steps of every environment with `acting`'s policy, as a chunk.
+fn collect(
+    env: &mut VecEnv,
+    acting: &Acting,
+    cache: &mut FeatureCache,
+    horizon: usize,
+    actor: &str,
+    rng: &mut ChaCha8Rng,
+) -> anyhow::Result<RolloutChunk> {
+    let n = env.len();
+    let (layout_len, d, a) =
+        (env.hand().layout.len(), env.hand().layout.state_len(), env.hand().action_len());
+    let p = (layout_len - d) / 3;
+    let policy = &acting.policy;
+    let mut objects = ChunkObjects::default();
+    let mut c = RolloutChunk {
+        actor: actor.to_owned(),
+        policy_version: acting.version,
+        steps: horizon,
+        envs: n,
+        obs_dim: d,
+        action_dim: a,
+        cloud_points: p,
+        env_ids: (0..n as u32).collect(),
+        obs: Vec::with_capacity(horizon * n * d),
+        clouds: Vec::new(),
+        cloud_index: Vec::with_capacity(horizon * n),
+        actions: Vec::with_capacity(horizon * n * a),
+        log_probs: Vec::with_capacity(horizon * n),
+        values: Vec::with_capacity(horizon * n),
+        rewards: Vec::with_capacity(horizon * n),
+        reward_terms: Vec::with_capacity(horizon * n * RewardTerms::NAMES.len()),
+        dones: Vec::with_capacity(horizon * n),
+        truncated: Vec::with_capacity(horizon * n),
+        bootstrap: vec![0.0; horizon * n],
+        episodes: Vec::new(),
+    };
+    let mut final_values: Vec<(usize, f32)> = Vec::new();
+    for t in 0..horizon {
+        let obs = env.observations();
+        let mut index = Vec::with_capacity(n);
+        for (i, row) in obs.chunks_exact(layout_len).enumerate() {
+            index.push(objects.index_of(env.env(i).object_id(), &row[d..], policy, cache)?);
+            c.obs.extend_from_slice(&row[..d]);
+        }
+        let states = &c.obs[t * n * d..];
+        let act = policy.act(&Observations { states, features: &objects.features, object: &index }, rng)?;
+        env.step(&act.env_actions)?;
+        c.actions.extend_from_slice(&act.actions);
+        c.log_probs.extend_from_slice(&act.log_probs);
+        c.values.extend_from_slice(&act.values);
+        c.rewards.extend_from_slice(env.rewards());
+        c.reward_terms.extend_from_slice(env.reward_terms());
+        let ended: Vec<usize> = (0..n).filter(|&i| env.truncated()[i]).collect();
+        c.dones.extend(env.truncated().iter().map(|&e| u8::from(e)));
+        // Episodes end only at the time limit here: every end is a truncation.
+        c.truncated.extend(env.truncated().iter().map(|&e| u8::from(e)));
+        c.cloud_index.extend_from_slice(&index);
+        if !ended.is_empty() {
+            let finals = env.final_observations();
+            let states: Vec<f32> = ended
+                .iter()
+                .flat_map(|&i| finals[i * layout_len..i * layout_len + d].iter().copied())
+                .collect();
+            let object: Vec<u32> = ended.iter().map(|&i| index[i]).collect();
+            let v = policy.values(&Observations {
+                states: &states,
+                features: &objects.features,
+                object: &object,
+            })?;
+            final_values.extend(ended.iter().map(|&i| t * n + i).zip(v));
+        }
+        c.episodes.extend(env.drain_episodes().into_iter().map(|e| EpisodeSummary {
+            episode_return: e.episode_return,
+            terms: e.terms.values(),
+            length: e.length,
+            success: e.success,
+            final_distance: e.final_distance,
+        }));
+    }
+    // V(s_{t+1}): the next step's value inside the chunk, the current observations' after it,
+    // the final observation's where the episode ended.
+    c.bootstrap[..(horizon - 1) * n].copy_from_slice(&c.values[n..]);
+    let obs = env.observations();
+    let mut index = Vec::with_capacity(n);
+    let mut states = Vec::with_capacity(n * d);
+    for (i, row) in obs.chunks_exact(layout_len).enumerate() {
+        index.push(objects.index_of(env.env(i).object_id(), &row[d..], policy, cache)?);
+        states.extend_from_slice(&row[..d]);
+    }
+    let last =
+        policy.values(&Observations { states: &states, features: &objects.features, object: &index })?;
+    c.bootstrap[(horizon - 1) * n..].copy_from_slice(&last);
+    for (k, v) in final_values {
+        c.bootstrap[k] = v;
+    }
+    c.clouds = objects.clouds;
+    Ok(c)
+}

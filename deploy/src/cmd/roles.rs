@@ -1,0 +1,252 @@
+//! `unidex actor`, `unidex learner`, `unidex train`: the roles of a run, over zenoh.
+//!
+//! `train` is the embedded default: the learner and its actors in one process on one zenoh
+//! session (peer mode, no router, nothing listening). `learner` and `actor` are the same roles
+//! as separate processes: the learner listens (or connects to a router), actors connect.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use unidex_actor::env::{HandSetup, ObjectPool};
+use unidex_actor::worker::{self, WorkerConfig};
+use unidex_common::env::ObsConfig;
+use unidex_common::msg::{Keys, Metrics};
+use unidex_learner::trainer::{self, Trainer, TrainerConfig};
+use unidex_learner::{PolicyDims, PpoConfig};
+use zenoh::Wait;
+
+use super::env::EnvArgs;
+
+/// How this process reaches the others.
+#[derive(Args, Clone, Debug, Default)]
+pub struct NetArgs {
+    /// zenoh endpoint to connect to, e.g. `tcp/10.0.0.5:7447` (a router or the learner);
+    /// repeat for several.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447`; repeat for several.
+    #[arg(long)]
+    listen: Vec<String>,
+    /// zenoh mode: `peer` (talk to anyone reached) or `client` (through routers only).
+    #[arg(long, default_value = "peer")]
+    mode: String,
+    /// A zenoh configuration file (JSON5), applied before the flags above.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+}
+
+impl NetArgs {
+    /// Opens the session. Multicast scouting is off: peers are found through the endpoints
+    /// given, so two runs on one network never meet by accident.
+    pub(crate) fn open(&self) -> anyhow::Result<zenoh::Session> {
+        let mut config = match &self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| anyhow!(e))
+                .with_context(|| format!("reading zenoh configuration {}", path.display()))?,
+            None => zenoh::Config::default(),
+        };
+        let mut set = |key: &str, value: serde_json::Value| {
+            config
+                .insert_json5(key, &value.to_string())
+                .map_err(|e| anyhow!(e))
+                .with_context(|| format!("zenoh {key}"))
+        };
+        set("mode", self.mode.clone().into())?;
+        set("scouting/multicast/enabled", false.into())?;
+        set("listen/endpoints", self.listen.clone().into())?;
+        set("connect/endpoints", self.connect.clone().into())?;
+        // Keep retrying a router or learner that is not up yet or went away.
+        set("connect/timeout_ms", (-1).into())?;
+        set("connect/exit_on_failure", false.into())?;
+        zenoh::open(config).wait().map_err(|e| anyhow!(e)).context("opening the zenoh session")
+    }
+}
+
+/// The learner's settings shared by `learner` and `train`.
+#[derive(Args, Clone, Debug)]
+pub struct LearnerArgs {
+    /// Hyper-parameter preset: `paper`, `cpu` or `smoke`.
+    #[arg(long, default_value = "cpu")]
+    preset: String,
+    /// Samples (steps × environments, over all actors) per update [default: the preset's].
+    #[arg(long)]
+    samples_per_update: Option<usize>,
+    /// Drop chunks acted by weights more than this many versions old.
+    #[arg(long, default_value_t = 4)]
+    max_staleness: u64,
+    /// Write checkpoints here (and read them with `--resume`).
+    #[arg(long)]
+    checkpoint_dir: Option<PathBuf>,
+    /// Checkpoint every this many updates (and on SIGINT/SIGTERM).
+    #[arg(long, default_value_t = 10)]
+    checkpoint_every: u64,
+    /// Continue from the checkpoint in `--checkpoint-dir`: same version line, same schedule.
+    #[arg(long)]
+    resume: bool,
+    /// Stop after this many updates (counting those before a resume).
+    #[arg(long)]
+    max_updates: Option<u64>,
+    /// Threads for the update's math.
+    #[arg(long, default_value_t = 1)]
+    learner_threads: usize,
+    /// Seed of the networks' initialisation and minibatch shuffling.
+    #[arg(long, default_value_t = 0)]
+    net_seed: u64,
+}
+
+impl LearnerArgs {
+    fn trainer(&self, run: &str) -> anyhow::Result<Trainer> {
+        let ppo = PpoConfig::preset(&self.preset)?;
+        let obs = obs_config(&ppo);
+        let hand = HandSetup::shadow_hand(&obs)?;
+        let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
+        let samples_per_update = self.samples_per_update.unwrap_or(ppo.samples_per_update);
+        let cfg = TrainerConfig {
+            ppo,
+            dims,
+            samples_per_update,
+            max_staleness: self.max_staleness,
+            checkpoint_dir: self.checkpoint_dir.clone(),
+            checkpoint_every: self.checkpoint_every,
+            resume: self.resume,
+            max_updates: self.max_updates,
+            threads: self.learner_threads,
+            seed: self.net_seed,
+        };
+        Trainer::new(run, cfg)
+    }
+}
+
+/// The observation the preset's networks read.
+fn obs_config(ppo: &PpoConfig) -> ObsConfig {
+    ObsConfig {
+        point_cloud: ppo.net.cloud_points > 0,
+        cloud_points: ppo.net.cloud_points,
+        ..ObsConfig::default()
+    }
+}
+
+/// Sets `stop` on SIGINT or SIGTERM, so roles finish cleanly (the learner checkpoints).
+fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("installing the signal handler")?;
+    Ok(stop)
+}
+
+/// `unidex learner`.
+pub fn learner(run: &str, net: &NetArgs, args: &LearnerArgs) -> anyhow::Result<()> {
+    let keys = Keys::new(run)?;
+    let stop = stop_on_signal()?;
+    let mut trainer = args.trainer(run)?;
+    let session = net.open()?;
+    let version = trainer::run(&session, &keys, &mut trainer, &stop)?;
+    tracing::info!(version, "learner stopped");
+    session.close().wait().map_err(|e| anyhow!(e))?;
+    Ok(())
+}
+
+/// `unidex actor`.
+pub fn actor(
+    run: &str,
+    id: Option<String>,
+    envs: usize,
+    max_chunks: Option<u64>,
+    net: &NetArgs,
+    objects: &EnvArgs,
+) -> anyhow::Result<()> {
+    let keys = Keys::new(run)?;
+    let stop = stop_on_signal()?;
+    let id = id.unwrap_or_else(|| format!("actor-{}", std::process::id()));
+    let cfg = WorkerConfig { id, envs, env: objects.env_params()?, max_chunks };
+    let pool = Arc::new(objects.pool()?);
+    let session = net.open()?;
+    let stats = worker::run(&session, &keys, &cfg, pool, &stop)?;
+    tracing::info!(chunks = stats.chunks, weights = stats.weights_taken, "actor stopped");
+    session.close().wait().map_err(|e| anyhow!(e))?;
+    Ok(())
+}
+
+/// `unidex train`: learner and `actors` actors of `envs` environments each, in this process.
+pub fn train(
+    run: &str,
+    actors: usize,
+    envs: usize,
+    learner_args: &LearnerArgs,
+    objects: &EnvArgs,
+    json: bool,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(actors > 0 && envs > 0, "--actors and --envs must be at least 1");
+    let keys = Keys::new(run)?;
+    let stop = stop_on_signal()?;
+    let mut trainer = learner_args.trainer(run)?;
+    let pool: Arc<ObjectPool> = Arc::new(objects.pool()?);
+    let env = objects.env_params()?;
+    // One session for every role: samples published here reach this process's subscribers.
+    let session = NetArgs { mode: "peer".into(), ..NetArgs::default() }.open()?;
+    let metrics = session.declare_subscriber(keys.metrics()).wait().map_err(|e| anyhow!(e))?;
+    let max_updates = learner_args.max_updates;
+    let bar = ProgressBar::new(max_updates.unwrap_or(0));
+    let template = if max_updates.is_some() {
+        "{elapsed_precise} [{bar:25}] {pos}/{len} updates {msg}"
+    } else {
+        "{elapsed_precise} {pos} updates {msg}"
+    };
+    bar.set_style(ProgressStyle::with_template(template).expect("a valid template").progress_chars("=> "));
+    std::thread::scope(|scope| -> anyhow::Result<()> {
+        let learner = scope.spawn(|| {
+            let out = trainer::run(&session, &keys, &mut trainer, &stop);
+            // The learner decides when the run ends; the actors follow.
+            stop.store(true, Ordering::Relaxed);
+            out
+        });
+        let workers: Vec<_> = (0..actors)
+            .map(|k| {
+                let cfg = WorkerConfig {
+                    id: format!("local-{k}"),
+                    envs,
+                    env: unidex_actor::env::EnvParams { seed: env.seed + k as u64, ..env.clone() },
+                    max_chunks: None,
+                };
+                let (session, keys, pool, stop) = (&session, &keys, Arc::clone(&pool), &stop);
+                scope.spawn(move || {
+                    let out = worker::run(session, keys, &cfg, pool, stop);
+                    if out.is_err() {
+                        // A failed actor ends the embedded run rather than leave it waiting.
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                    out
+                })
+            })
+            .collect();
+        while !stop.load(Ordering::Relaxed) {
+            let Ok(Some(sample)) = metrics.recv_timeout(Duration::from_millis(200)) else { continue };
+            let Ok(m) = Metrics::decode(&sample.payload().to_bytes()) else { continue };
+            if json {
+                println!("{}", String::from_utf8_lossy(&m.encode()));
+            }
+            bar.set_position(m.updates);
+            bar.set_message(format!(
+                "{:.0} env steps/s, return {}, success {}",
+                m.fps,
+                m.episode_return.map_or("-".into(), |r| format!("{r:.1}")),
+                m.success_rate.map_or("-".into(), |s| format!("{s:.2}")),
+            ));
+        }
+        bar.finish();
+        for w in workers {
+            w.join().map_err(|_| anyhow!("an actor thread panicked"))??;
+        }
+        let version = learner.join().map_err(|_| anyhow!("the learner thread panicked"))??;
+        tracing::info!(version, "training stopped");
+        Ok(())
+    })?;
+    session.close().wait().map_err(|e| anyhow!(e))?;
+    Ok(())
+}

@@ -1,0 +1,320 @@
+//! The learner role: consumes rollout chunks over zenoh, runs PPO updates, publishes weights
+//! after every update and metrics with them, and checkpoints.
+//!
+//! Staleness: a chunk acted by weights more than `max_staleness` versions older than the
+//! current ones is dropped and counted (not corrected: PPO's clipped ratio already bounds the
+//! off-policy error of the chunks it keeps).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use unidex_common::env::RewardTerms;
+use unidex_common::msg::{Keys, Losses, Metrics, RolloutChunk, WeightsMsg};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::checkpoint::{Checkpoint, Counters};
+use crate::{PolicyDims, Ppo, PpoBatch, PpoConfig, Rollout, gae, math_pool};
+
+/// How the learner runs.
+#[derive(Clone, Debug)]
+pub struct TrainerConfig {
+    /// The hyper-parameters and networks.
+    pub ppo: PpoConfig,
+    /// Observation and action widths of the run's environments.
+    pub dims: PolicyDims,
+    /// Samples (steps × envs) gathered before each update.
+    pub samples_per_update: usize,
+    /// Chunks more than this many versions behind are dropped.
+    pub max_staleness: u64,
+    /// Where checkpoints go (none: no checkpoints).
+    pub checkpoint_dir: Option<PathBuf>,
+    /// Checkpoint every this many updates (and when stopped).
+    pub checkpoint_every: u64,
+    /// Continue from the checkpoint in `checkpoint_dir`.
+    pub resume: bool,
+    /// Stop after this many updates in all (resumes included).
+    pub max_updates: Option<u64>,
+    /// Math threads for the update.
+    pub threads: usize,
+    /// Seed of the networks' initialisation and minibatch shuffling.
+    pub seed: u64,
+}
+
+/// The learner's state between updates.
+pub struct Trainer {
+    cfg: TrainerConfig,
+    run: String,
+    ppo: Ppo,
+    counters: Counters,
+    pending: Vec<RolloutChunk>,
+    pending_samples: usize,
+    actors: BTreeSet<String>,
+    refused: u64,
+    stale: u64,
+    started: Instant,
+    last_update: Instant,
+}
+
+impl Trainer {
+    /// A fresh learner, or the one checkpointed in `checkpoint_dir` with `resume`.
+    pub fn new(run: &str, cfg: TrainerConfig) -> anyhow::Result<Self> {
+        let mut ppo = Ppo::new(cfg.ppo.clone(), cfg.dims, cfg.seed);
+        let mut counters = Counters::default();
+        if cfg.resume {
+            let dir = cfg.checkpoint_dir.as_ref().context("--resume needs a checkpoint directory")?;
+            let ckpt = Checkpoint::load(dir)?;
+            anyhow::ensure!(
+                ckpt.config_hash == cfg.ppo.hash(),
+                "{}: the checkpoint was written with another configuration (preset {:?})",
+                dir.display(),
+                ckpt.preset
+            );
+            ppo.load_weights(&ckpt.weights)?;
+            ppo.load_optimizer_safetensors(&ckpt.optimizer)?;
+            counters = ckpt.counters;
+            tracing::info!(dir = %dir.display(), version = ppo.updates(), "resumed");
+        }
+        let now = Instant::now();
+        Ok(Self {
+            cfg,
+            run: run.to_owned(),
+            ppo,
+            counters,
+            pending: Vec::new(),
+            pending_samples: 0,
+            actors: BTreeSet::new(),
+            refused: 0,
+            stale: 0,
+            started: now,
+            last_update: now,
+        })
+    }
+
+    /// The weights version now published (the number of updates).
+    pub fn version(&self) -> u64 {
+        self.ppo.updates()
+    }
+
+    /// The current weights as a message.
+    pub fn weights(&self) -> anyhow::Result<WeightsMsg> {
+        Ok(WeightsMsg {
+            version: self.version(),
+            config: serde_json::to_string(self.ppo.config())?,
+            config_hash: self.ppo.config().hash(),
+            tensors: self.ppo.policy().to_safetensors()?,
+        })
+    }
+
+    /// Takes a chunk's bytes: refused (undecodable, foreign, NaN, wrong widths) and stale ones
+    /// are counted and dropped.
+    pub fn offer(&mut self, bytes: &[u8]) {
+        let chunk = match RolloutChunk::decode(bytes) {
+            Ok(c) if c.obs_dim != self.cfg.dims.state || c.action_dim != self.cfg.dims.action => {
+                self.refuse(format!(
+                    "chunk from {} has widths {}/{}, the run's are {}/{}",
+                    c.actor, c.obs_dim, c.action_dim, self.cfg.dims.state, self.cfg.dims.action
+                ));
+                return;
+            }
+            Ok(c) => c,
+            Err(e) => {
+                self.refuse(e.to_string());
+                return;
+            }
+        };
+        if chunk.policy_version + self.cfg.max_staleness < self.version() {
+            self.stale += 1;
+            tracing::debug!(actor = %chunk.actor, version = chunk.policy_version, "stale chunk dropped");
+            return;
+        }
+        self.pending_samples += chunk.samples();
+        self.pending.push(chunk);
+    }
+
+    fn refuse(&mut self, why: String) {
+        self.refused += 1;
+        tracing::warn!(refused = self.refused, "refused a rollout message: {why}");
+    }
+
+    /// Whether enough samples wait for an update.
+    pub fn ready(&self) -> bool {
+        self.pending_samples >= self.cfg.samples_per_update
+    }
+
+    /// One PPO update on the pending chunks; the metrics of it.
+    pub fn update(&mut self) -> anyhow::Result<Metrics> {
+        let chunks = std::mem::take(&mut self.pending);
+        self.pending_samples = 0;
+        let (batch, summary) = batch_of(&chunks, &self.cfg.ppo)?;
+        let pool = math_pool(self.cfg.threads)?;
+        let stats = pool.install(|| self.ppo.update(&batch))?;
+        let samples = batch.object.len() as u64;
+        self.counters.env_steps += samples;
+        let elapsed = self.last_update.elapsed().as_secs_f64();
+        self.last_update = Instant::now();
+        let mut m = Metrics::new(&self.run);
+        m.wall_s = self.started.elapsed().as_secs_f64();
+        m.version = self.version();
+        m.updates = self.version();
+        m.env_steps = self.counters.env_steps;
+        m.fps = samples as f64 / elapsed.max(1e-9);
+        m.actors = self.actors.len();
+        m.episodes = summary.episodes;
+        m.success_rate = (summary.episodes > 0).then(|| summary.successes as f64 / summary.episodes as f64);
+        m.episode_return = (summary.episodes > 0).then(|| summary.return_sum / summary.episodes as f64);
+        m.reward_terms = RewardTerms::NAMES
+            .iter()
+            .zip(summary.term_sums)
+            .map(|(name, sum)| ((*name).to_owned(), sum / samples.max(1) as f64))
+            .collect::<BTreeMap<_, _>>();
+        m.losses = Losses {
+            policy: f64::from(stats.policy_loss),
+            value: f64::from(stats.value_loss),
+            clip_fraction: f64::from(stats.clip_fraction),
+        };
+        m.kl = f64::from(stats.kl);
+        m.entropy = f64::from(stats.entropy);
+        m.lr = f64::from(stats.lr);
+        m.stale_chunks = self.stale;
+        m.refused_messages = self.refused;
+        Ok(m)
+    }
+
+    /// Writes a checkpoint (atomically) if a directory is set.
+    pub fn checkpoint(&self) -> anyhow::Result<()> {
+        let Some(dir) = &self.cfg.checkpoint_dir else { return Ok(()) };
+        Checkpoint {
+            preset: self.cfg.ppo.preset.clone(),
+            config_hash: self.cfg.ppo.hash(),
+            counters: self.counters.clone(),
+            weights: self.ppo.policy().to_safetensors()?,
+            optimizer: self.ppo.optimizer_to_safetensors()?,
+        }
+        .save(dir)?;
+        tracing::info!(dir = %dir.display(), version = self.version(), "checkpoint written");
+        Ok(())
+    }
+
+    /// Whether `max_updates` is reached.
+    pub fn done(&self) -> bool {
+        self.cfg.max_updates.is_some_and(|m| self.version() >= m)
+    }
+}
+
+/// What the finished episodes of a batch add up to.
+#[derive(Default)]
+struct BatchSummary {
+    episodes: u64,
+    successes: u64,
+    return_sum: f64,
+    term_sums: [f64; 4],
+}
+
+/// The PPO batch of `chunks`: GAE per chunk (truncations bootstrap), samples flattened,
+/// object clouds concatenated with each chunk's indices shifted.
+fn batch_of(chunks: &[RolloutChunk], cfg: &PpoConfig) -> anyhow::Result<(PpoBatch, BatchSummary)> {
+    let mut b = PpoBatch::default();
+    let mut s = BatchSummary::default();
+    for c in chunks {
+        let truncated: Vec<bool> = c.truncated.iter().map(|&f| f == 1).collect();
+        let terminal: Vec<bool> = c.dones.iter().zip(&truncated).map(|(&d, &t)| d == 1 && !t).collect();
+        let rollout = Rollout {
+            steps: c.steps,
+            envs: c.envs,
+            rewards: &c.rewards,
+            values: &c.values,
+            dones: &terminal,
+            truncated: &truncated,
+            bootstrap: &c.bootstrap,
+        };
+        let (adv, ret) = gae(&rollout, cfg.gamma, cfg.gae_lambda)?;
+        let offset = if c.cloud_points == 0 { 0 } else { (b.clouds.len() / (3 * c.cloud_points)) as u32 };
+        b.states.extend_from_slice(&c.obs);
+        b.object.extend(c.cloud_index.iter().map(|k| k + offset));
+        b.clouds.extend_from_slice(&c.clouds);
+        b.actions.extend_from_slice(&c.actions);
+        b.log_probs.extend_from_slice(&c.log_probs);
+        b.values.extend_from_slice(&c.values);
+        b.advantages.extend(adv);
+        b.returns.extend(ret);
+        for e in &c.episodes {
+            s.episodes += 1;
+            s.successes += u64::from(e.success);
+            s.return_sum += f64::from(e.episode_return);
+        }
+        for row in c.reward_terms.chunks_exact(4) {
+            for (sum, v) in s.term_sums.iter_mut().zip(row) {
+                *sum += f64::from(*v);
+            }
+        }
+    }
+    Ok((b, s))
+}
+
+/// Runs the learner on `session` until `stop` is set or `max_updates` is reached; checkpoints
+/// on the way out. Returns the last version.
+pub fn run(
+    session: &zenoh::Session,
+    keys: &Keys,
+    trainer: &mut Trainer,
+    stop: &AtomicBool,
+) -> anyhow::Result<u64> {
+    let zerr = |e: zenoh::Error| anyhow!(e);
+    let _token = session.liveliness().declare_token(keys.learner_token()).wait().map_err(zerr)?;
+    let chunks = session.declare_subscriber(keys.all_rollouts()).wait().map_err(zerr)?;
+    let actors =
+        session.liveliness().declare_subscriber(keys.all_actors()).history(true).wait().map_err(zerr)?;
+    let block = CongestionControl::Block;
+    let weights = session.declare_publisher(keys.weights()).congestion_control(block).wait().map_err(zerr)?;
+    let metrics = session.declare_publisher(keys.metrics()).congestion_control(block).wait().map_err(zerr)?;
+    let publish_weights =
+        |t: &Trainer| -> anyhow::Result<()> { weights.put(t.weights()?.encode()?).wait().map_err(zerr) };
+    publish_weights(trainer)?;
+    tracing::info!(version = trainer.version(), "weights published; waiting for rollouts");
+    // Late actors get the current weights within this interval even if no update happens.
+    let republish = Duration::from_secs(1);
+    let mut last_publish = Instant::now();
+    while !stop.load(Ordering::Relaxed) && !trainer.done() {
+        while let Ok(Some(token)) = actors.try_recv() {
+            let id = Keys::last_chunk(token.key_expr().as_str()).to_owned();
+            match token.kind() {
+                SampleKind::Put => {
+                    tracing::info!(actor = %id, "actor joined");
+                    trainer.actors.insert(id);
+                }
+                SampleKind::Delete => {
+                    tracing::info!(actor = %id, "actor left");
+                    trainer.actors.remove(&id);
+                }
+            }
+        }
+        if let Ok(Some(sample)) = chunks.recv_timeout(Duration::from_millis(50)) {
+            trainer.offer(&sample.payload().to_bytes());
+        }
+        if trainer.ready() {
+            let m = trainer.update()?;
+            publish_weights(trainer)?;
+            last_publish = Instant::now();
+            metrics.put(m.encode()).wait().map_err(zerr)?;
+            tracing::info!(
+                version = m.version,
+                fps = m.fps as u64,
+                success = m.success_rate.unwrap_or(f64::NAN),
+                "update"
+            );
+            if trainer.cfg.checkpoint_every > 0 && m.updates % trainer.cfg.checkpoint_every == 0 {
+                trainer.checkpoint()?;
+            }
+        } else if last_publish.elapsed() > republish {
+            publish_weights(trainer)?;
+            last_publish = Instant::now();
+        }
+    }
+    trainer.checkpoint()?;
+    Ok(trainer.version())
+}

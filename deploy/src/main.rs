@@ -13,7 +13,7 @@ use clap::{Parser, Subcommand};
 #[command(name = "unidex", version, propagate_version = true)]
 struct Cli {
     /// Log filter (tracing `EnvFilter` syntax, e.g. `info`, `unidex=debug`); `RUST_LOG` wins.
-    #[arg(long, global = true, default_value = "info")]
+    #[arg(long, global = true, default_value = "info,zenoh=warn")]
     log: String,
     #[command(subcommand)]
     command: Command,

@@ -67,7 +67,7 @@ pub enum PolicyKind {
 pub struct EnvArgs {
     /// Worker threads (default: all cores; never more than there are environments).
     #[arg(long)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// The object set's manifest (default: the bundled procedural set).
     #[arg(long)]
     manifest: Option<PathBuf>,

@@ -167,7 +167,12 @@ pub fn actor(
     let cfg = WorkerConfig { id, envs, env: objects.env_params()?, max_chunks };
     let pool = Arc::new(objects.pool()?);
     let session = net.open()?;
-    let stats = worker::run(&session, &keys, &cfg, pool, &stop)?;
+    // The environments step on this many threads (default: all cores).
+    let threads = rayon::ThreadPoolBuilder::new()
+        .num_threads(objects.threads.unwrap_or(0))
+        .build()
+        .context("building the actor's thread pool")?;
+    let stats = threads.install(|| worker::run(&session, &keys, &cfg, pool, &stop))?;
     tracing::info!(chunks = stats.chunks, weights = stats.weights_taken, "actor stopped");
     session.close().wait().map_err(|e| anyhow!(e))?;
     Ok(())

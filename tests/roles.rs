@@ -1,0 +1,207 @@
+//! End-to-end: a run spread over real processes talking real zenoh on loopback — a learner,
+//! actors that come and go, a restart with `--resume`, and bad messages on the wire.
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use unidex_common::msg::{Keys, RolloutChunk};
+use zenoh::Wait;
+
+/// A child process killed when dropped, so a failing test leaves nothing running.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    /// SIGTERM, then wait for a clean exit.
+    fn terminate(mut self) -> std::process::ExitStatus {
+        // SAFETY: the pid is our own live child.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        self.0.wait().expect("the child exits")
+    }
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn spawn(args: &[&str], stdout: bool) -> Proc {
+    let child = Command::new(env!("CARGO_BIN_EXE_unidex"))
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .stdout(if stdout { Stdio::piped() } else { Stdio::null() })
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("the unidex binary starts");
+    Proc(child)
+}
+
+fn learner(run: &str, endpoint: &str, dir: &Path, resume: bool) -> Proc {
+    let dir = dir.to_str().unwrap();
+    let mut args = vec!["learner", "--run", run, "--listen", endpoint, "--preset", "smoke"];
+    args.extend(["--checkpoint-dir", dir, "--checkpoint-every", "5"]);
+    if resume {
+        args.push("--resume");
+    }
+    spawn(&args, false)
+}
+
+fn actor(run: &str, endpoint: &str, id: &str) -> Proc {
+    let args = [
+        "actor",
+        "--run",
+        run,
+        "--connect",
+        endpoint,
+        "--id",
+        id,
+        "--envs",
+        "4",
+        "--threads",
+        "1",
+        "--category",
+        "box",
+        "--scale",
+        "0.10",
+        "--max-objects",
+        "1",
+    ];
+    spawn(&args, false)
+}
+
+/// `unidex metrics --json` in the background, its lines parsed into a channel.
+fn metrics(run: &str, endpoint: &str) -> (Proc, Receiver<Value>) {
+    let mut p = spawn(&["metrics", "--run", run, "--connect", endpoint, "--json"], true);
+    let out = p.0.stdout.take().unwrap();
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines().map_while(Result::ok) {
+            if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                let _ = tx.send(v);
+            }
+        }
+    });
+    (p, rx)
+}
+
+/// The first metrics message that satisfies `ok`, within `secs`.
+fn wait_for(rx: &Receiver<Value>, secs: u64, what: &str, ok: impl Fn(&Value) -> bool) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    let mut last = Value::Null;
+    while Instant::now() < deadline {
+        if let Ok(m) = rx.recv_timeout(Duration::from_millis(200)) {
+            if ok(&m) {
+                return m;
+            }
+            last = m;
+        }
+    }
+    panic!("timed out waiting for {what}; last metrics: {last}");
+}
+
+#[test]
+fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
+    let run = format!("e2e{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = tempfile::tempdir().unwrap();
+    let learner1 = learner(&run, &endpoint, dir.path(), false);
+    let (_metrics, rx) = metrics(&run, &endpoint);
+    let a1 = actor(&run, &endpoint, "a1");
+    let _a2 = actor(&run, &endpoint, "a2");
+    let both = wait_for(&rx, 240, "two actors and three updates", |m| {
+        m["actors"] == 2 && m["updates"].as_u64() >= Some(3)
+    });
+    assert!(both["env_steps"].as_u64().unwrap() >= 3 * 64, "{both}");
+
+    // Killing an actor leaves the learner updating, and the count drops.
+    drop(a1);
+    let one = wait_for(&rx, 60, "one actor", |m| m["actors"] == 1);
+    let v = one["updates"].as_u64().unwrap();
+    wait_for(&rx, 60, "updates with one actor", |m| m["actors"] == 1 && m["updates"].as_u64() > Some(v + 2));
+
+    // A new actor joins and contributes.
+    let _a3 = actor(&run, &endpoint, "a3");
+    wait_for(&rx, 120, "the new actor", |m| m["actors"] == 2);
+
+    // Bad messages on the rollout key are refused and counted; training goes on.
+    let session = {
+        let mut c = zenoh::Config::default();
+        c.insert_json5("mode", "\"peer\"").unwrap();
+        c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+        zenoh::open(c).wait().unwrap()
+    };
+    let key = Keys::new(&run).unwrap().rollouts("intruder").unwrap();
+    std::thread::sleep(Duration::from_secs(1));
+    session.put(&key, b"{\"schema\":\"something.else\"}".to_vec()).wait().unwrap();
+    // A chunk with a NaN reward, as a foreign writer could send it (our encoder is happy to
+    // write NaN; the decoder refuses it).
+    let bytes = with_nan_reward(intruder_chunk());
+    session.put(&key, bytes).wait().unwrap();
+    let refused = wait_for(&rx, 60, "two refused messages", |m| m["refused_messages"].as_u64() >= Some(2));
+    let r = refused["updates"].as_u64().unwrap();
+    wait_for(&rx, 60, "updates after the refusals", |m| m["updates"].as_u64() > Some(r + 1));
+    session.close().wait().unwrap();
+
+    // SIGTERM: the learner checkpoints and exits cleanly; --resume continues the version line.
+    let status = learner1.terminate();
+    assert!(status.success(), "learner exit: {status}");
+    let last = std::iter::from_fn(|| rx.recv_timeout(Duration::from_secs(2)).ok())
+        .filter_map(|m| m["updates"].as_u64())
+        .fold(r, u64::max);
+    let _learner2 = learner(&run, &endpoint, dir.path(), true);
+    let resumed = wait_for(&rx, 120, "the resumed learner's first update", |_| true);
+    assert_eq!(resumed["updates"].as_u64(), Some(last + 1), "the version line does not continue: {resumed}");
+    // The actors follow the resumed learner.
+    wait_for(&rx, 60, "the actors following", |m| m["updates"].as_u64() > Some(last + 3) && m["actors"] == 2);
+}
+
+/// A small well-formed chunk.
+fn intruder_chunk() -> RolloutChunk {
+    let (t, n) = (1, 1);
+    RolloutChunk {
+        actor: "intruder".into(),
+        policy_version: u64::MAX / 2,
+        steps: t,
+        envs: n,
+        obs_dim: 1,
+        action_dim: 1,
+        cloud_points: 0,
+        env_ids: vec![0],
+        obs: vec![0.0],
+        clouds: vec![],
+        cloud_index: vec![0],
+        actions: vec![0.0],
+        log_probs: vec![0.0],
+        values: vec![0.0],
+        rewards: vec![0.0],
+        reward_terms: vec![0.0; 4],
+        dones: vec![0],
+        truncated: vec![0],
+        bootstrap: vec![0.0],
+        episodes: vec![],
+    }
+}
+
+/// The chunk's bytes with its reward NaN.
+fn with_nan_reward(mut chunk: RolloutChunk) -> Vec<u8> {
+    chunk.rewards[0] = f32::NAN;
+    chunk.encode().unwrap()
+}
+
+#[test]
+fn the_shipped_router_config_is_valid_zenoh_configuration() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("zenohd.json5");
+    let config = zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(config.get_json("mode").unwrap(), "\"router\"");
+}

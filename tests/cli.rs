@@ -176,3 +176,36 @@ fn env_rollout_and_bench_report_json() {
     let e = failure(&["env", "rollout", "--category", "no_such_category"]);
     assert!(e.contains("no object matches"), "{e}");
 }
+
+#[test]
+fn train_runs_learner_and_actor_in_one_process() {
+    let out = unidex(&[
+        "train",
+        "--preset",
+        "smoke",
+        "--envs",
+        "4",
+        "--max-updates",
+        "3",
+        "--category",
+        "box",
+        "--scale",
+        "0.10",
+        "--max-objects",
+        "1",
+        "--json",
+    ]);
+    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    let updates: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not a metrics line ({e}): {l}")))
+        .collect();
+    assert_eq!(updates.last().unwrap()["updates"], 3, "{updates:?}");
+    for m in &updates {
+        assert_eq!(m["schema"], "unidex.metrics");
+        assert_eq!(m["actors"], 1);
+        for field in ["fps", "kl", "entropy", "lr", "env_steps"] {
+            assert!(m[field].is_number(), "{field} in {m}");
+        }
+    }
+}

@@ -102,10 +102,12 @@ pub fn run(
     let mut rng = ChaCha8Rng::seed_from_u64(env_params.seed ^ 0xac70);
     let mut features = FeatureCache::default();
     while !stop.load(Ordering::Relaxed) && cfg.max_chunks.is_none_or(|m| stats.chunks < m) {
-        // Newest weights first; older or foreign ones are skipped.
+        // The newest weights. A version other than ours is taken even when lower: one
+        // learner publishes per run, so a lower one is that learner restarted from an older
+        // checkpoint, whose line the run now follows.
         while let Ok(Some(sample)) = weights.try_recv() {
             let newer = read_weights(&sample).and_then(|(w, _)| {
-                if w.version > acting.version { take(&mut acting, &w).map(|()| true) } else { Ok(false) }
+                if w.version != acting.version { take(&mut acting, &w).map(|()| true) } else { Ok(false) }
             });
             match newer {
                 Ok(true) => {

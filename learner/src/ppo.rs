@@ -125,23 +125,23 @@ pub struct MinibatchStats {
     pub lr: f32,
 }
 
-/// Figures of one update: minibatch means, and the learning rate at its end.
+impl std::ops::AddAssign for MinibatchStats {
+    fn add_assign(&mut self, o: Self) {
+        self.policy_loss += o.policy_loss;
+        self.value_loss += o.value_loss;
+        self.entropy += o.entropy;
+        self.kl += o.kl;
+        self.clip_fraction += o.clip_fraction;
+        self.grad_norm += o.grad_norm;
+        self.lr = o.lr;
+    }
+}
+
+/// Figures of one update: the means of its minibatch figures (`lr`: the rate at its end).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct UpdateStats {
-    /// Mean clipped surrogate loss.
-    pub policy_loss: f32,
-    /// Mean value loss.
-    pub value_loss: f32,
-    /// Mean entropy.
-    pub entropy: f32,
-    /// Mean KL estimate.
-    pub kl: f32,
-    /// Mean clip fraction.
-    pub clip_fraction: f32,
-    /// Mean pre-clip gradient norm.
-    pub grad_norm: f32,
-    /// Learning rate after the update.
-    pub lr: f32,
+    /// Minibatch means.
+    pub mean: MinibatchStats,
     /// Minibatch steps taken.
     pub steps: usize,
 }
@@ -240,23 +240,18 @@ impl Ppo {
         }
         self.policy.normalizer_mut().update(&batch.states)?;
         let mut order: Vec<usize> = (0..valid.len()).collect();
-        let mut sum = UpdateStats::default();
+        let mut sum = MinibatchStats::default();
+        let mut steps = 0;
         for _ in 0..self.cfg.epochs {
             order.shuffle(&mut self.rng);
             for rows in order.chunks_exact(mb) {
-                let s = self.train_minibatch(&valid, rows)?;
-                sum.policy_loss += s.policy_loss;
-                sum.value_loss += s.value_loss;
-                sum.entropy += s.entropy;
-                sum.kl += s.kl;
-                sum.clip_fraction += s.clip_fraction;
-                sum.grad_norm += s.grad_norm;
-                sum.steps += 1;
+                sum += self.train_minibatch(&valid, rows)?;
+                steps += 1;
             }
         }
         self.updates += 1;
-        let k = sum.steps.max(1) as f32;
-        Ok(UpdateStats {
+        let k = steps.max(1) as f32;
+        let mean = MinibatchStats {
             policy_loss: sum.policy_loss / k,
             value_loss: sum.value_loss / k,
             entropy: sum.entropy / k,
@@ -264,8 +259,8 @@ impl Ppo {
             clip_fraction: sum.clip_fraction / k,
             grad_norm: sum.grad_norm / k,
             lr: self.lr,
-            steps: sum.steps,
-        })
+        };
+        Ok(UpdateStats { mean, steps })
     }
 
     /// One minibatch step on the samples `rows` of `batch`: gradients, then the clipped Adam
@@ -737,7 +732,7 @@ mod tests {
         let gain =
             |parity| (0..64).filter(|i| i % 2 == parity).map(|i| after[i] - before[i]).sum::<f32>() / 32.0;
         assert!(gain(0) > 0.05 && gain(1) < -0.05, "advantaged {} others {}", gain(0), gain(1));
-        assert!(last.value_loss < first.value_loss, "{first:?} -> {last:?}");
+        assert!(last.mean.value_loss < first.mean.value_loss, "{first:?} -> {last:?}");
         assert_eq!(ppo.updates(), 6);
     }
 

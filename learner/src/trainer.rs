@@ -50,6 +50,8 @@ pub struct Trainer {
     cfg: TrainerConfig,
     run: String,
     ppo: Ppo,
+    /// The update's math threads (denormals flushed), made once.
+    pool: rayon::ThreadPool,
     counters: Counters,
     pending: Vec<RolloutChunk>,
     pending_samples: usize,
@@ -81,6 +83,7 @@ impl Trainer {
         }
         let now = Instant::now();
         Ok(Self {
+            pool: math_pool(cfg.threads)?,
             cfg,
             run: run.to_owned(),
             ppo,
@@ -151,8 +154,7 @@ impl Trainer {
         let chunks = std::mem::take(&mut self.pending);
         self.pending_samples = 0;
         let (batch, summary) = batch_of(&chunks, &self.cfg.ppo)?;
-        let pool = math_pool(self.cfg.threads)?;
-        let stats = pool.install(|| self.ppo.update(&batch))?;
+        let stats = self.pool.install(|| self.ppo.update(&batch))?.mean;
         let samples = batch.object.len() as u64;
         self.counters.env_steps += samples;
         let elapsed = self.last_update.elapsed().as_secs_f64();

@@ -21,10 +21,7 @@ impl Keys {
     /// The keys of run `run`. Refuses ids that would change the key's structure (`/`, `*`,
     /// `$`, `?`, `#`, spaces) or are empty.
     pub fn new(run: &str) -> Result<Self, MsgError> {
-        if !valid_id(run) {
-            return Err(MsgError::RunId(run.to_owned()));
-        }
-        Ok(Self { prefix: format!("unidex/{run}") })
+        Ok(Self { prefix: format!("unidex/{}", checked(run)?) })
     }
 
     /// `unidex/<run>/weights`.
@@ -34,10 +31,7 @@ impl Keys {
 
     /// `unidex/<run>/rollouts/<actor>`; `actor` must be a valid id (see [`Keys::new`]).
     pub fn rollouts(&self, actor: &str) -> Result<String, MsgError> {
-        if !valid_id(actor) {
-            return Err(MsgError::RunId(actor.to_owned()));
-        }
-        Ok(format!("{}/rollouts/{actor}", self.prefix))
+        Ok(format!("{}/rollouts/{}", self.prefix, checked(actor)?))
     }
 
     /// `unidex/<run>/rollouts/*`: every actor's chunks.
@@ -57,10 +51,7 @@ impl Keys {
 
     /// `unidex/<run>/actors/<actor>`: the actor's liveliness token.
     pub fn actor_token(&self, actor: &str) -> Result<String, MsgError> {
-        if !valid_id(actor) {
-            return Err(MsgError::RunId(actor.to_owned()));
-        }
-        Ok(format!("{}/actors/{actor}", self.prefix))
+        Ok(format!("{}/actors/{}", self.prefix, checked(actor)?))
     }
 
     /// `unidex/<run>/actors/*`: every actor's token.
@@ -84,8 +75,11 @@ impl Keys {
     }
 }
 
-fn valid_id(id: &str) -> bool {
-    !id.is_empty() && id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+/// `id` if it can be one chunk of a key expression.
+fn checked(id: &str) -> Result<&str, MsgError> {
+    let valid =
+        !id.is_empty() && id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if valid { Ok(id) } else { Err(MsgError::RunId(id.to_owned())) }
 }
 
 #[cfg(test)]

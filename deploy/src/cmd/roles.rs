@@ -230,8 +230,14 @@ pub fn train(
                 })
             })
             .collect();
-        while !stop.load(Ordering::Relaxed) {
-            let Ok(Some(sample)) = metrics.recv_timeout(Duration::from_millis(200)) else { continue };
+        loop {
+            // Until stopped and the last update's metrics are read.
+            let Ok(Some(sample)) = metrics.recv_timeout(Duration::from_millis(200)) else {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                continue;
+            };
             let Ok(m) = Metrics::decode(&sample.payload().to_bytes()) else { continue };
             if json {
                 println!("{}", String::from_utf8_lossy(&m.encode()));

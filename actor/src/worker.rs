@@ -62,8 +62,9 @@ pub fn run(
     stop: &AtomicBool,
 ) -> anyhow::Result<WorkerStats> {
     let zerr = |e: zenoh::Error| anyhow!(e);
-    let _token = session.liveliness().declare_token(keys.actor_token(&cfg.id)?).wait().map_err(zerr)?;
+    // Subscribe before announcing: the learner answers the token with the current weights.
     let weights = session.declare_subscriber(keys.weights()).wait().map_err(zerr)?;
+    let _token = session.liveliness().declare_token(keys.actor_token(&cfg.id)?).wait().map_err(zerr)?;
     // Chunks are large: the default (drop) congestion control loses them under load.
     let publisher = session
         .declare_publisher(keys.rollouts(&cfg.id)?)

@@ -278,8 +278,9 @@ pub fn run(
         |t: &Trainer| -> anyhow::Result<()> { weights.put(t.weights()?.encode()?).wait().map_err(zerr) };
     publish_weights(trainer)?;
     tracing::info!(version = trainer.version(), "weights published; waiting for rollouts");
-    // Late actors get the current weights within this interval even if no update happens.
-    let republish = Duration::from_secs(1);
+    // A joining actor gets the current weights at once (below); this slow republish is the
+    // safety net for one whose subscription was not yet known when its token arrived.
+    let republish = Duration::from_secs(10);
     let mut last_publish = Instant::now();
     while !stop.load(Ordering::Relaxed) && !trainer.done() {
         while let Ok(Some(token)) = actors.try_recv() {
@@ -288,6 +289,8 @@ pub fn run(
                 SampleKind::Put => {
                     tracing::info!(actor = %id, "actor joined");
                     trainer.actors.insert(id);
+                    publish_weights(trainer)?;
+                    last_publish = Instant::now();
                 }
                 SampleKind::Delete => {
                     tracing::info!(actor = %id, "actor left");

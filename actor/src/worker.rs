@@ -200,6 +200,27 @@ impl ChunkObjects {
     }
 }
 
+impl ChunkObjects {
+    /// The current observations split: their state parts appended to `states`, their clouds
+    /// registered; returns each environment's object index.
+    fn split(
+        &mut self,
+        env: &VecEnv,
+        state_len: usize,
+        policy: &ActorCritic,
+        cache: &mut FeatureCache,
+        states: &mut Vec<f32>,
+    ) -> anyhow::Result<Vec<u32>> {
+        let rows = env.observations().chunks_exact(env.hand().layout.len());
+        rows.enumerate()
+            .map(|(i, row)| {
+                states.extend_from_slice(&row[..state_len]);
+                self.index_of(env.env(i).object_id(), &row[state_len..], policy, cache)
+            })
+            .collect()
+    }
+}
+
 /// `horizon` steps of every environment with `acting`'s policy, as a chunk.
 fn collect(
     env: &mut VecEnv,
@@ -239,12 +260,7 @@ fn collect(
     };
     let mut final_values: Vec<(usize, f32)> = Vec::new();
     for t in 0..horizon {
-        let obs = env.observations();
-        let mut index = Vec::with_capacity(n);
-        for (i, row) in obs.chunks_exact(layout_len).enumerate() {
-            index.push(objects.index_of(env.env(i).object_id(), &row[d..], policy, cache)?);
-            c.obs.extend_from_slice(&row[..d]);
-        }
+        let index = objects.split(env, d, policy, cache, &mut c.obs)?;
         let states = &c.obs[t * n * d..];
         let act = policy.act(&Observations { states, features: &objects.features, object: &index }, rng)?;
         env.step(&act.env_actions)?;
@@ -283,13 +299,8 @@ fn collect(
     // V(s_{t+1}): the next step's value inside the chunk, the current observations' after it,
     // the final observation's where the episode ended.
     c.bootstrap[..(horizon - 1) * n].copy_from_slice(&c.values[n..]);
-    let obs = env.observations();
-    let mut index = Vec::with_capacity(n);
     let mut states = Vec::with_capacity(n * d);
-    for (i, row) in obs.chunks_exact(layout_len).enumerate() {
-        index.push(objects.index_of(env.env(i).object_id(), &row[d..], policy, cache)?);
-        states.extend_from_slice(&row[..d]);
-    }
+    let index = objects.split(env, d, policy, cache, &mut states)?;
     let last =
         policy.values(&Observations { states: &states, features: &objects.features, object: &index })?;
     c.bootstrap[(horizon - 1) * n..].copy_from_slice(&last);

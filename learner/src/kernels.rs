@@ -7,6 +7,47 @@
 
 use gemm::Parallelism;
 
+/// `dst (+)= lhs · rhs` for an `[m, k]` by `[k, n]` product into the row-major `[m, n]` `dst`
+/// (row stride `dst_row`); `lhs` and `rhs` are (pointer, column stride, row stride), so
+/// transposes are strides, never copies. The one call into `gemm` the kernels share.
+///
+/// # Safety
+/// Every element the strides address lies inside the buffer its pointer points into.
+unsafe fn product(
+    (m, n, k): (usize, usize, usize),
+    dst: *mut f32,
+    dst_row: usize,
+    accumulate: bool,
+    (lhs, lhs_col, lhs_row): (*const f32, usize, usize),
+    (rhs, rhs_col, rhs_row): (*const f32, usize, usize),
+    par: Parallelism,
+) {
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_row as isize,
+            accumulate,
+            lhs,
+            lhs_col as isize,
+            lhs_row as isize,
+            rhs,
+            rhs_col as isize,
+            rhs_row as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            par,
+        );
+    }
+}
+
 /// `y += x · wᵀ`: `y` is `[m, n]` (pre-filled with the bias), `x` is `[m, k]`, `w` is `[n, k]`.
 pub fn linear_forward(
     y: &mut [f32],
@@ -16,30 +57,8 @@ pub fn linear_forward(
     par: Parallelism,
 ) {
     assert!(y.len() == m * n && x.len() == m * k && w.len() == n * k, "linear_forward shapes");
-    // SAFETY: the asserted lengths cover every element the strides below address.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            y.as_mut_ptr(),
-            1,
-            n as isize,
-            true,
-            x.as_ptr(),
-            1,
-            k as isize,
-            w.as_ptr(),
-            k as isize,
-            1,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            par,
-        );
-    }
+    // SAFETY: the asserted lengths cover every element the strides address.
+    unsafe { product((m, n, k), y.as_mut_ptr(), n, true, (x.as_ptr(), 1, k), (w.as_ptr(), k, 1), par) }
 }
 
 /// `dw (+)= dyᵀ · x`: `dw` is `[n, k]`, `dy` is `[m, n]`, `x` is `[m, k]`.
@@ -54,27 +73,7 @@ pub fn grad_weight(
     assert!(dw.len() == n * k && dy.len() == m * n && x.len() == m * k, "grad_weight shapes");
     // SAFETY: as above.
     unsafe {
-        gemm::gemm(
-            n,
-            k,
-            m,
-            dw.as_mut_ptr(),
-            1,
-            k as isize,
-            accumulate,
-            dy.as_ptr(),
-            n as isize,
-            1,
-            x.as_ptr(),
-            1,
-            k as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            par,
-        );
+        product((n, k, m), dw.as_mut_ptr(), k, accumulate, (dy.as_ptr(), n, 1), (x.as_ptr(), 1, k), par)
     }
 }
 
@@ -92,27 +91,8 @@ pub fn grad_input(
     assert!(dx.len() == m * c && dy.len() == m * n && w.len() == n * k && cols.end <= k, "grad_input shapes");
     // SAFETY: as above; the column window lies inside each row of `w`.
     unsafe {
-        gemm::gemm(
-            m,
-            c,
-            n,
-            dx.as_mut_ptr(),
-            1,
-            c as isize,
-            false,
-            dy.as_ptr(),
-            1,
-            n as isize,
-            w.as_ptr().add(cols.start),
-            1,
-            k as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            par,
-        );
+        let w = w.as_ptr().add(cols.start);
+        product((m, c, n), dx.as_mut_ptr(), c, false, (dy.as_ptr(), 1, n), (w, 1, k), par);
     }
 }
 

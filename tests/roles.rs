@@ -35,15 +35,37 @@ fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
-fn spawn(args: &[&str], stdout: bool) -> Proc {
+/// Which of a child's outputs the test reads.
+#[derive(Clone, Copy, PartialEq)]
+enum Read {
+    Nothing,
+    Stdout,
+    /// Its log, with the learner's info lines.
+    Log,
+}
+
+fn spawn(args: &[&str], read: Read) -> Proc {
+    let log = if read == Read::Log { "warn,unidex_learner=info" } else { "warn" };
+    let piped = |yes: bool| if yes { Stdio::piped() } else { Stdio::null() };
     let child = Command::new(env!("CARGO_BIN_EXE_unidex"))
         .args(args)
-        .env("RUST_LOG", "warn")
-        .stdout(if stdout { Stdio::piped() } else { Stdio::null() })
-        .stderr(Stdio::inherit())
+        .env("RUST_LOG", log)
+        .stdout(piped(read == Read::Stdout))
+        .stderr(if read == Read::Log { Stdio::piped() } else { Stdio::inherit() })
         .spawn()
         .expect("the unidex binary starts");
     Proc(child)
+}
+
+/// The lines of `out`, read in the background into a channel.
+fn lines(out: impl std::io::Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    rx
 }
 
 fn learner(run: &str, endpoint: &str, dir: &Path, resume: bool) -> Proc {
@@ -53,7 +75,7 @@ fn learner(run: &str, endpoint: &str, dir: &Path, resume: bool) -> Proc {
     if resume {
         args.push("--resume");
     }
-    spawn(&args, false)
+    spawn(&args, if resume { Read::Log } else { Read::Nothing })
 }
 
 fn actor(run: &str, endpoint: &str, id: &str) -> Proc {
@@ -76,19 +98,17 @@ fn actor(run: &str, endpoint: &str, id: &str) -> Proc {
         "--max-objects",
         "1",
     ];
-    spawn(&args, false)
+    spawn(&args, Read::Nothing)
 }
 
 /// `unidex metrics --json` in the background, its lines parsed into a channel.
 fn metrics(run: &str, endpoint: &str) -> (Proc, Receiver<Value>) {
-    let mut p = spawn(&["metrics", "--run", run, "--connect", endpoint, "--json"], true);
-    let out = p.0.stdout.take().unwrap();
+    let mut p = spawn(&["metrics", "--run", run, "--connect", endpoint, "--json"], Read::Stdout);
+    let out = lines(p.0.stdout.take().unwrap());
     let (tx, rx) = channel();
     std::thread::spawn(move || {
-        for line in BufReader::new(out).lines().map_while(Result::ok) {
-            if let Ok(v) = serde_json::from_str::<Value>(&line) {
-                let _ = tx.send(v);
-            }
+        for v in out.iter().filter_map(|line| serde_json::from_str::<Value>(&line).ok()) {
+            let _ = tx.send(v);
         }
     });
     (p, rx)
@@ -159,11 +179,26 @@ fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
     let last = std::iter::from_fn(|| rx.recv_timeout(Duration::from_secs(2)).ok())
         .filter_map(|m| m["updates"].as_u64())
         .fold(r, u64::max);
-    let _learner2 = learner(&run, &endpoint, dir.path(), true);
-    let resumed = wait_for(&rx, 120, "the resumed learner's first update", |_| true);
-    assert_eq!(resumed["updates"].as_u64(), Some(last + 1), "the version line does not continue: {resumed}");
+    // The restarted learner's own log names the version it resumed and its first update: a
+    // metrics subscriber reconnecting after the restart can miss the first few updates.
+    let mut learner2 = learner(&run, &endpoint, dir.path(), true);
+    let log = lines(learner2.0.stderr.take().unwrap());
+    assert_eq!(logged_version(&log, "resumed"), last, "the checkpoint is not the last update published");
+    assert_eq!(logged_version(&log, " update"), last + 1, "the version line does not continue");
     // The actors follow the resumed learner.
     wait_for(&rx, 60, "the actors following", |m| m["updates"].as_u64() > Some(last + 3) && m["actors"] == 2);
+}
+
+/// The `version=` of the first log line containing `what`, within two minutes.
+fn logged_version(log: &Receiver<String>, what: &str) -> u64 {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while let Ok(line) = log.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+        if line.contains(what) {
+            let version = line.split_whitespace().find_map(|field| field.strip_prefix("version="));
+            return version.and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("no version in {line:?}"));
+        }
+    }
+    panic!("the resumed learner never logged {what:?}");
 }
 
 /// A small well-formed chunk.

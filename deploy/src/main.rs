@@ -135,12 +135,19 @@ fn main() -> ExitCode {
     }
 }
 
-/// Logs go to stderr so `--json` output on stdout stays machine-readable.
+/// Logs go to stderr so `--json` output on stdout stays machine-readable; colours only when
+/// stderr is a terminal, so a log file or a pipe gets plain text.
 fn init_logging(default: &str) {
+    use std::io::IsTerminal;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .or_else(|_| tracing_subscriber::EnvFilter::try_new(default))
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .init();
 }
 
 /// `unidex objects list | head` should end quietly, as other command-line tools do: Rust

@@ -291,22 +291,48 @@ impl ActorCritic {
         self.actor.forward(&self.params[self.actor.block()], &x, rows, &mut cache, Parallelism::None);
         let means = cache.output().to_vec();
         let values = self.values_of(&x, rows);
-        let a = self.dims.action;
         let log_std = self.log_std();
-        let norm_const: f32 = log_std.iter().map(|l| l + HALF_LN_TAU).sum();
-        let mut actions = Vec::with_capacity(means.len());
-        let mut log_probs = Vec::with_capacity(rows);
-        for mu in means.chunks_exact(a) {
-            let mut sq = 0.0;
-            for (m, l) in mu.iter().zip(log_std) {
-                let z = normal(rng) as f32;
-                sq += z * z;
-                actions.push(m + l.exp() * z);
-            }
-            log_probs.push(-0.5 * sq - norm_const);
-        }
+        let actions: Vec<f32> = means
+            .chunks_exact(self.dims.action)
+            .flat_map(|mu| {
+                mu.iter().zip(log_std).map(|(m, l)| m + l.exp() * normal(rng) as f32).collect::<Vec<_>>()
+            })
+            .collect();
+        let log_probs = self.gaussian_log_probs(&means, &actions);
         let env_actions = actions.iter().map(|x| x.clamp(-self.clip_actions, self.clip_actions)).collect();
         Ok(Act { actions, env_actions, log_probs, values, means })
+    }
+
+    /// Log-probabilities of `actions` (`[rows, action]`, unclipped) under the policy at `obs`.
+    pub fn log_probs(&self, obs: &Observations<'_>, actions: &[f32]) -> Result<Vec<f32>, LearnerError> {
+        let mut x = Vec::new();
+        let rows = self.inputs_into(obs, &mut x)?;
+        if actions.len() != rows * self.dims.action {
+            return Err(LearnerError::shape(
+                "actions",
+                format!("[{rows}, {}]", self.dims.action),
+                actions.len(),
+            ));
+        }
+        let mut cache = MlpCache::default();
+        self.actor.forward(&self.params[self.actor.block()], &x, rows, &mut cache, Parallelism::None);
+        Ok(self.gaussian_log_probs(cache.output(), actions))
+    }
+
+    /// log N(action; mean, exp(log_std)) of each row.
+    fn gaussian_log_probs(&self, means: &[f32], actions: &[f32]) -> Vec<f32> {
+        let log_std = self.log_std();
+        let norm_const: f32 = log_std.iter().map(|l| l + HALF_LN_TAU).sum();
+        let a = self.dims.action;
+        means
+            .chunks_exact(a)
+            .zip(actions.chunks_exact(a))
+            .map(|(mu, act)| {
+                let sq: f32 =
+                    mu.iter().zip(act).zip(log_std).map(|((m, x), l)| ((x - m) * (-l).exp()).powi(2)).sum();
+                -0.5 * sq - norm_const
+            })
+            .collect()
     }
 
     /// Critic values of `obs` (e.g. the bootstrap values at a chunk's end).
@@ -461,6 +487,8 @@ mod tests {
                 .sum();
             assert!((lp - act.log_probs[r]).abs() < 1e-5);
         }
+        assert_eq!(ac.log_probs(&obs, &act.actions).unwrap(), act.log_probs);
+        assert!(ac.log_probs(&obs, &act.actions[1..]).is_err());
         assert!(act.env_actions.iter().all(|a| a.abs() <= 1.0));
         assert_eq!(ac.values(&obs).unwrap(), act.values);
         let bad = Observations { object: &[0, 2, 1], ..obs };

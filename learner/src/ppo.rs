@@ -1,5 +1,6 @@
 //! The PPO update, top to bottom: validate the batch, merge its states into the observation
-//! statistics, then epochs of shuffled minibatches. Each minibatch: PointNet features of its
+//! statistics, evaluate the proximal policy (the policy as the update begins) on the batch, then
+//! epochs of shuffled minibatches. Each minibatch: PointNet features of its
 //! objects, the actor (Gaussian log-prob, ratio, clipped surrogate) and the critic (value loss)
 //! forward and backward — independent, so on two threads at once — the PointNet backward, the
 //! KL-adaptive learning rate, the global gradient-norm clip and the Adam step.
@@ -31,7 +32,7 @@ pub struct PpoBatch {
     pub clouds: Vec<f32>,
     /// Actions taken (unclipped samples), `[n, action]`.
     pub actions: Vec<f32>,
-    /// Their log-probabilities under the acting policy, `[n]`.
+    /// Their log-probabilities under the acting (behaviour) policy, `[n]`.
     pub log_probs: Vec<f32>,
     /// Critic values at collection, `[n]`.
     pub values: Vec<f32>,
@@ -239,13 +240,14 @@ impl Ppo {
             ));
         }
         self.policy.normalizer_mut().update(&batch.states)?;
+        let proximal = self.proximal(&valid)?;
         let mut order: Vec<usize> = (0..valid.len()).collect();
         let mut sum = MinibatchStats::default();
         let mut steps = 0;
         for _ in 0..self.cfg.epochs {
             order.shuffle(&mut self.rng);
             for rows in order.chunks_exact(mb) {
-                sum += self.train_minibatch(&valid, rows)?;
+                sum += self.train_minibatch(&valid, &proximal, rows)?;
                 steps += 1;
             }
         }
@@ -263,14 +265,30 @@ impl Ppo {
         Ok(UpdateStats { mean, steps })
     }
 
+    /// The proximal policy's log-probabilities of the batch's actions and each sample's weight
+    /// (see [`PpoConfig::max_behaviour_weight`]). The ratio is taken against this policy, not the
+    /// actors': theirs may be versions old, and its observation statistics older, so its ratio
+    /// starts away from one, the clip bites at once and the KL schedule shrinks the rate for
+    /// drift the rate did not cause.
+    pub fn proximal(&self, batch: &ValidBatch<'_>) -> Result<Proximal, LearnerError> {
+        let b = batch.batch;
+        let features = self.policy.object_features(&b.clouds)?;
+        let obs = Observations { states: &b.states, features: &features, object: &b.object };
+        let log_probs = self.policy.log_probs(&obs, &b.actions)?;
+        let cap = self.cfg.max_behaviour_weight;
+        let weights = log_probs.iter().zip(&b.log_probs).map(|(p, q)| (p - q).exp().min(cap)).collect();
+        Ok(Proximal { log_probs, weights })
+    }
+
     /// One minibatch step on the samples `rows` of `batch`: gradients, then the clipped Adam
     /// step (the unit `unidex bench ppo-update` times).
     pub fn train_minibatch(
         &mut self,
         batch: &ValidBatch<'_>,
+        proximal: &Proximal,
         rows: &[usize],
     ) -> Result<MinibatchStats, LearnerError> {
-        let mut stats = self.gradients(batch, rows)?;
+        let mut stats = self.gradients(batch, proximal, rows)?;
         self.lr = adapt_lr(self.lr, stats.kl, &self.cfg);
         stats.lr = self.lr;
         stats.grad_norm = grad_norm(&self.grads);
@@ -283,7 +301,12 @@ impl Ppo {
     }
 
     /// Fills `self.grads` with the loss gradient of the samples `rows`; returns the losses.
-    fn gradients(&mut self, batch: &ValidBatch<'_>, rows: &[usize]) -> Result<MinibatchStats, LearnerError> {
+    fn gradients(
+        &mut self,
+        batch: &ValidBatch<'_>,
+        proximal: &Proximal,
+        rows: &[usize],
+    ) -> Result<MinibatchStats, LearnerError> {
         let b = batch.batch;
         let policy = &self.policy;
         let PolicyDims { state, action } = policy.dims();
@@ -319,7 +342,7 @@ impl Ppo {
         let gather = |v: &[f32]| -> Vec<f32> { rows.iter().map(|&r| v[r]).collect() };
         let actions: Vec<f32> =
             rows.iter().flat_map(|&r| b.actions[r * action..(r + 1) * action].iter().copied()).collect();
-        let old_log_probs = gather(&b.log_probs);
+        let (old_log_probs, weights) = (gather(&proximal.log_probs), gather(&proximal.weights));
         let (old_values, returns) = (gather(&b.values), gather(&b.returns));
         let advantages = normalized(&gather(&b.advantages));
 
@@ -342,8 +365,12 @@ impl Ppo {
         let (pol, value_loss) = rayon::join(
             || {
                 actor.forward(&params[actor.block()], x, n, ca, net_par);
-                let head =
-                    PolicyHead { actions: &actions, old_log_probs: &old_log_probs, advantages: &advantages };
+                let head = PolicyHead {
+                    actions: &actions,
+                    old_log_probs: &old_log_probs,
+                    weights: &weights,
+                    advantages: &advantages,
+                };
                 let (stats, d_mu) = head.loss(ca.output(), log_std, g_log_std, cfg);
                 let d_in = (f > 0).then(|| (feat_cols.clone(), d_feat_actor.as_mut_slice()));
                 actor.backward(&params[actor.block()], x, ca, &d_mu, ga, false, d_in, net_par);
@@ -435,10 +462,21 @@ fn normalized(a: &[f32]) -> Vec<f32> {
     a.iter().map(|x| (x - mean) * inv).collect()
 }
 
+/// The proximal policy of one update: what each ratio is taken against.
+#[derive(Clone, Debug)]
+pub struct Proximal {
+    /// Log-probabilities of the batch's actions under the policy as the update began, `[n]`.
+    pub log_probs: Vec<f32>,
+    /// Per-sample weight: proximal over behaviour probability, truncated, `[n]`.
+    pub weights: Vec<f32>,
+}
+
 /// The actor's loss inputs for one minibatch.
 struct PolicyHead<'a> {
     actions: &'a [f32],
+    /// Proximal log-probabilities.
     old_log_probs: &'a [f32],
+    weights: &'a [f32],
     advantages: &'a [f32],
 }
 
@@ -466,14 +504,14 @@ impl PolicyHead<'_> {
             let log_prob = -0.5 * z.iter().map(|z| z * z).sum::<f32>() - norm_const;
             let log_ratio = log_prob - self.old_log_probs[i];
             let ratio = log_ratio.exp();
-            let adv = self.advantages[i];
+            let (adv, w) = (self.advantages[i], self.weights[i]);
             let (plain, clip) = (-adv * ratio, -adv * ratio.clamp(lo, hi));
-            loss += f64::from(plain.max(clip));
+            loss += f64::from(w * plain.max(clip));
             kl += f64::from((ratio - 1.0) - log_ratio);
             clipped += usize::from(ratio < lo || ratio > hi);
             // d surrogate / d ratio is −A where the unclipped term wins (inside the clip range
             // the two agree), 0 where the clipped one does.
-            let d_ratio = if plain >= clip { -adv / n as f32 } else { 0.0 };
+            let d_ratio = if plain >= clip { -w * adv / n as f32 } else { 0.0 };
             let d_log_prob = d_ratio * ratio;
             for j in 0..a {
                 // d log p / d mu = z / σ;  d log p / d log σ = z² − 1.
@@ -579,7 +617,7 @@ mod tests {
     }
 
     /// The same network and loss in candle, differentiated by candle's autograd.
-    fn candle_gradients(ppo: &Ppo, b: &PpoBatch, rows: &[usize]) -> Vec<f32> {
+    fn candle_gradients(ppo: &Ppo, b: &PpoBatch, proximal: &Proximal, rows: &[usize]) -> Vec<f32> {
         let dev = Device::Cpu;
         let p = ppo.policy();
         let cfg = ppo.config();
@@ -652,11 +690,11 @@ mod tests {
             .unwrap()
             .broadcast_sub(&(log_std.sum_all().unwrap() + f64::from(HALF_LN_TAU) * a as f64).unwrap())
             .unwrap();
-        let ratio = log_prob.sub(&pick(&b.log_probs)).unwrap().exp().unwrap();
+        let ratio = log_prob.sub(&pick(&proximal.log_probs)).unwrap().exp().unwrap();
         let eps = f64::from(cfg.clip_range);
         let surr = adv.neg().unwrap().mul(&ratio).unwrap();
         let surr_clip = adv.neg().unwrap().mul(&ratio.clamp(1.0 - eps, 1.0 + eps).unwrap()).unwrap();
-        let pg = surr.maximum(&surr_clip).unwrap().mean_all().unwrap();
+        let pg = surr.maximum(&surr_clip).unwrap().mul(&pick(&proximal.weights)).unwrap().mean_all().unwrap();
         let v = mlp("critic", x, 2).squeeze(1).unwrap();
         let (old, ret) = (pick(&b.values), pick(&b.returns));
         let v_clip = (&old + v.sub(&old).unwrap().clamp(-eps, eps).unwrap()).unwrap();
@@ -680,9 +718,13 @@ mod tests {
             ppo.policy.normalizer_mut().update(&b.states).unwrap();
             let rows: Vec<usize> = (0..40).rev().step_by(2).collect();
             let valid = b.validate(&ppo.policy).unwrap();
-            let stats = ppo.gradients(&valid, &rows).unwrap();
+            // The batch's own log-probs as the proximal ones (they are random, so some ratios
+            // clip), and weights below one on some samples.
+            let weights = (0..40).map(|i| [1.0, 0.5, 0.25][i % 3]).collect();
+            let proximal = Proximal { log_probs: b.log_probs.clone(), weights };
+            let stats = ppo.gradients(&valid, &proximal, &rows).unwrap();
             assert!(stats.clip_fraction > 0.0 && stats.clip_fraction < 1.0, "{stats:?}");
-            let want = candle_gradients(&ppo, &b, &rows);
+            let want = candle_gradients(&ppo, &b, &proximal, &rows);
             for spec in ppo.policy.layout().specs() {
                 let (got, want) = (&ppo.grads[spec.range()], &want[spec.range()]);
                 let scale = want.iter().fold(1e-3f32, |m, w| m.max(w.abs()));
@@ -703,21 +745,7 @@ mod tests {
         // Exact old log-probs (fresh policy); positive advantage on even samples only.
         let features = ppo.policy.object_features(&b.clouds).unwrap();
         let obs = Observations { states: &b.states, features: &features, object: &b.object };
-        let log_prob = |ppo: &Ppo| -> Vec<f32> {
-            let p = ppo.policy();
-            let means = p.act(&obs, &mut ChaCha8Rng::seed_from_u64(0)).unwrap().means;
-            let a = p.dims().action;
-            (0..b.object.len())
-                .map(|i| {
-                    (0..a)
-                        .map(|j| {
-                            let z = (b.actions[i * a + j] - means[i * a + j]) / p.log_std()[j].exp();
-                            -0.5 * z * z - p.log_std()[j] - HALF_LN_TAU
-                        })
-                        .sum()
-                })
-                .collect()
-        };
+        let log_prob = |ppo: &Ppo| ppo.policy().log_probs(&obs, &b.actions).unwrap();
         ppo.policy.normalizer_mut().update(&b.states).unwrap();
         b.log_probs = log_prob(&ppo);
         b.advantages = (0..64).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
@@ -734,6 +762,24 @@ mod tests {
         assert!(gain(0) > 0.05 && gain(1) < -0.05, "advantaged {} others {}", gain(0), gain(1));
         assert!(last.mean.value_loss < first.mean.value_loss, "{first:?} -> {last:?}");
         assert_eq!(ppo.updates(), 6);
+    }
+
+    #[test]
+    fn the_ratio_starts_at_one_whatever_the_actors_log_probs() {
+        let (mut cfg, dims) = tiny(5);
+        (cfg.epochs, cfg.minibatches) = (1, 1);
+        let pool = crate::math_pool(1).unwrap();
+        for shift in [-3.0f32, 3.0] {
+            let mut ppo = Ppo::new(cfg.clone(), dims, 4);
+            let mut b = batch(&ppo, 32, 2, 3);
+            // Actors whose policy (or observation statistics) was far from the learner's.
+            b.log_probs.iter_mut().for_each(|l| *l += shift);
+            let proximal = ppo.proximal(&b.validate(&ppo.policy).unwrap()).unwrap();
+            assert!(proximal.weights.iter().all(|&w| w > 0.0 && w <= cfg.max_behaviour_weight));
+            let stats = pool.install(|| ppo.update(&b)).unwrap().mean;
+            assert!(stats.kl.abs() < 1e-6 && stats.clip_fraction == 0.0, "shift {shift}: {stats:?}");
+            assert!(ppo.lr() >= cfg.learning_rate, "the rate shrank for drift it did not cause");
+        }
     }
 
     #[test]

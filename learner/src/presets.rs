@@ -33,6 +33,11 @@ pub struct PpoConfig {
     pub minibatches: usize,
     /// PPO ratio clip ε. Default 0.2.
     pub clip_range: f32,
+    /// The ratio is taken against the policy as each update begins (the proximal policy), and a
+    /// sample's weight is its proximal/behaviour probability ratio truncated at this value: the
+    /// actors' weights may be versions old and their observation statistics older (decoupled
+    /// PPO, Hilton et al. 2021). Default 1.0.
+    pub max_behaviour_weight: f32,
     /// Initial Adam learning rate. Default 3e-4.
     pub learning_rate: f32,
     /// KL-adaptive learning rate: the target KL per minibatch, or `None` for a fixed rate.
@@ -113,6 +118,7 @@ impl Default for PpoConfig {
             epochs: 5,
             minibatches: 4,
             clip_range: 0.2,
+            max_behaviour_weight: 1.0,
             learning_rate: 3e-4,
             desired_kl: Some(0.016),
             lr_factor: 1.5,

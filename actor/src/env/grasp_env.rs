@@ -149,7 +149,10 @@ impl GraspEnv {
         let sim_error = |e| EnvError::Sim { object: object.id.clone(), source: e };
         let mut world =
             Tabletop::new(&self.hand.model, &object.pieces, &self.params.sim).map_err(sim_error)?;
-        let rotation = random_rotation(&mut self.rng);
+        let rotation = match self.params.drop_rotation {
+            Some([w, x, y, z]) => UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+            None => random_rotation(&mut self.rng),
+        };
         let (low, high) = object
             .mesh
             .vertices

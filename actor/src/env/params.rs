@@ -23,6 +23,10 @@ pub struct EnvParams {
     pub success_distance: f32,
     /// The object is dropped from this far above the table (its lowest point). Default 0.01.
     pub drop_height: f32,
+    /// The object's orientation before the drop, as a quaternion (w, x, y, z) in its canonical
+    /// frame; `null` (the default) draws one uniformly at random per episode. A fixed one
+    /// gives every episode the same resting pose and so the same goal grasp.
+    pub drop_rotation: Option<[f32; 4]>,
     /// Physics steps allowed for the object to settle at reset (not counted as episode
     /// steps). Default 600 (5 s).
     pub settle_max_steps: usize,
@@ -50,6 +54,7 @@ impl Default for EnvParams {
             lift_height: 0.3,
             success_distance: 0.05,
             drop_height: 0.01,
+            drop_rotation: None,
             settle_max_steps: 600,
             min_root_height: 0.015,
             hand_clearance: 0.1,

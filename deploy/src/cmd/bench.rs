@@ -256,13 +256,15 @@ fn ms_per_update(cfg: PpoConfig, samples: usize, args: &BenchArgs) -> anyhow::Re
     };
     let valid = batch.validate(ppo.policy())?;
     let rows: Vec<usize> = (0..samples).collect();
+    // Once per update, not per minibatch: outside the timed unit.
+    let proximal = ppo.proximal(&valid)?;
     for _ in 0..3 {
-        ppo.train_minibatch(&valid, &rows)?;
+        ppo.train_minibatch(&valid, &proximal, &rows)?;
     }
     let mut ms = (0..args.samples.max(10))
         .map(|_| {
             let start = Instant::now();
-            ppo.train_minibatch(&valid, &rows)?;
+            ppo.train_minibatch(&valid, &proximal, &rows)?;
             Ok(start.elapsed().as_secs_f64() * 1e3)
         })
         .collect::<anyhow::Result<Vec<f64>>>()?;

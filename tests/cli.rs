@@ -178,6 +178,32 @@ fn env_rollout_and_bench_report_json() {
 }
 
 #[test]
+fn env_rollout_records_and_replay_resimulates_and_exports() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("rollout.mcap");
+    let f = file.to_str().unwrap();
+    let base = ["env", "rollout", "--episodes", "2", "--envs", "2", "--category", "box", "--scale", "0.08"];
+    let rollout = json(&[&base[..], &["--max-objects", "1", "--record", f, "--json"]].concat());
+    let replay = json(&["replay", f, "--resimulate", "--json"]);
+    assert_eq!(replay["bit_exact"], true, "{replay}");
+    assert_eq!(replay["episodes"], 2);
+    assert_eq!(replay["success_rate"], rollout["success_rate"], "the summary is the rollout's: {replay}");
+    assert_eq!(replay["messages"]["/unidex/step"], 2 * 200);
+    let export = dir.path().join("csv");
+    let v = json(&["replay", f, "--episode", "1", "--export", export.to_str().unwrap(), "--json"]);
+    assert_eq!(v["exported"].as_array().unwrap().len(), 1);
+    let csv = std::fs::read_to_string(export.join("episode-0001.csv")).unwrap();
+    assert!(csv.starts_with("step,reward,r_goal") && csv.lines().count() == 201, "{}", &csv[..200]);
+
+    // A truncated file: exit 1, the file and the problem named.
+    let bytes = std::fs::read(&file).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
+    let said = failure(&["replay", cut.to_str().unwrap()]);
+    assert!(said.contains("cut.mcap") && said.contains("truncated"), "{said}");
+}
+
+#[test]
 fn train_runs_learner_and_actor_in_one_process() {
     let out = unidex(&[
         "train",

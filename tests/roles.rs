@@ -9,7 +9,7 @@ use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use unidex_common::msg::{Keys, RolloutChunk};
+use unidex_common::msg::{Keys, Metrics, RolloutChunk};
 use zenoh::Wait;
 
 /// A child process killed when dropped, so a failing test leaves nothing running.
@@ -24,9 +24,14 @@ impl Drop for Proc {
 
 impl Proc {
     /// SIGTERM, then wait for a clean exit.
-    fn terminate(mut self) -> std::process::ExitStatus {
+    fn terminate(self) -> std::process::ExitStatus {
+        self.signal(libc::SIGTERM)
+    }
+
+    /// `signal`, then wait for the exit.
+    fn signal(mut self, signal: i32) -> std::process::ExitStatus {
         // SAFETY: the pid is our own live child.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        unsafe { libc::kill(self.0.id() as i32, signal) };
         self.0.wait().expect("the child exits")
     }
 }
@@ -154,13 +159,7 @@ fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
     wait_for(&rx, 120, "the new actor", |m| m["actors"] == 2);
 
     // Bad messages on the rollout key are refused and counted; training goes on.
-    let session = {
-        let mut c = zenoh::Config::default();
-        c.insert_json5("mode", "\"peer\"").unwrap();
-        c.insert_json5("scouting/multicast/enabled", "false").unwrap();
-        c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-        zenoh::open(c).wait().unwrap()
-    };
+    let session = connect(&endpoint);
     let key = Keys::new(&run).unwrap().rollouts("intruder").unwrap();
     std::thread::sleep(Duration::from_secs(1));
     session.put(&key, b"{\"schema\":\"something.else\"}".to_vec()).wait().unwrap();
@@ -199,6 +198,50 @@ fn logged_version(log: &Receiver<String>, what: &str) -> u64 {
         }
     }
     panic!("the resumed learner never logged {what:?}");
+}
+
+/// A peer session connected to `endpoint`, as any zenoh client of a run.
+fn connect(endpoint: &str) -> zenoh::Session {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"peer\"").unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+    zenoh::open(c).wait().unwrap()
+}
+
+#[test]
+fn record_keeps_what_a_run_publishes_and_finishes_the_file_on_sigint() {
+    let run = format!("rec{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run.mcap");
+    let args = ["record", "--run", &run, "--listen", &endpoint, "--out", out.to_str().unwrap()];
+    let recorder = spawn(&args, Read::Nothing);
+    let session = connect(&endpoint);
+    let keys = Keys::new(&run).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    for updates in 0..20 {
+        let mut m = Metrics::new(&run);
+        m.updates = updates;
+        session.put(keys.metrics(), m.encode()).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Not a unidex message: refused, not recorded.
+    session.put(keys.metrics(), b"{\"schema\":\"other\"}".to_vec()).wait().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let status = recorder.signal(libc::SIGINT);
+    assert!(status.success(), "record exit: {status}");
+    session.close().wait().unwrap();
+
+    let replay = Command::new(env!("CARGO_BIN_EXE_unidex"))
+        .args(["replay", out.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let summary: Value = serde_json::from_slice(&replay.stdout).unwrap();
+    let recorded = summary["messages"]["/unidex/metrics"].as_u64().unwrap_or(0);
+    assert!((15..=20).contains(&recorded), "{summary}");
+    assert_eq!(summary["last_metrics"]["updates"], 19, "{summary}");
 }
 
 /// A small well-formed chunk.

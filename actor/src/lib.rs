@@ -6,8 +6,10 @@
 //! - [`sim`]: the physics of one tabletop world (table, object, hand) on rapier.
 //! - [`env`]: the grasping task on top of it: episodes, observations, rewards, N in parallel.
 //! - [`worker`]: the actor role over zenoh: weights in, rollout chunks out.
+//! - [`record`]: episodes into MCAP recordings, and recordings re-simulated bit for bit.
 #![deny(missing_docs)]
 
 pub mod env;
+pub mod record;
 pub mod sim;
 pub mod worker;

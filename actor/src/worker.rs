@@ -19,6 +19,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
 use crate::env::{EnvParams, HandSetup, ObjectPool, VecEnv};
+use crate::record::{EnvRecorder, env_setup};
 
 /// How an actor runs.
 #[derive(Clone, Debug)]
@@ -32,6 +33,18 @@ pub struct WorkerConfig {
     pub env: EnvParams,
     /// Stop after this many chunks (`None`: until stopped).
     pub max_chunks: Option<u64>,
+    /// Record every step of every environment into this MCAP file.
+    pub record: Option<RecordTo>,
+}
+
+/// Where an actor records, and what its objects came from.
+#[derive(Clone, Debug)]
+pub struct RecordTo {
+    /// The MCAP file.
+    pub path: std::path::PathBuf,
+    /// The objects' manifest (`None`: the bundled set), written into the recording so replay
+    /// can rebuild the pool.
+    pub manifest: Option<std::path::PathBuf>,
 }
 
 /// What an actor did, when it stops.
@@ -93,7 +106,14 @@ pub fn run(
     env_params.obs.point_cloud = ppo.net.cloud_points > 0;
     let hand = Arc::new(HandSetup::shadow_hand(&env_params.obs)?);
     let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
-    let mut env = VecEnv::new(cfg.envs, Arc::clone(&hand), pool, env_params.clone())?;
+    let mut env = VecEnv::new(cfg.envs, Arc::clone(&hand), Arc::clone(&pool), env_params.clone())?;
+    let mut recorder = match &cfg.record {
+        Some(to) => {
+            let setup = env_setup(&env_params, to.manifest.as_deref(), &pool);
+            Some(EnvRecorder::create(&to.path, &format!("unidex actor {}", cfg.id), setup, &mut env)?)
+        }
+        None => None,
+    };
     let mut acting =
         Acting { policy: ActorCritic::new(&ppo, dims, 0), version: 0, config_hash: String::new() };
     take(&mut acting, &first).context("the first weights do not fit this actor's environment")?;
@@ -122,9 +142,14 @@ pub fn run(
                 }
             }
         }
-        let chunk = collect(&mut env, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng)?;
+        let chunk =
+            collect(&mut env, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng, recorder.as_mut())?;
         publisher.put(chunk.encode()?).wait().map_err(zerr)?;
         stats.chunks += 1;
+    }
+    if let Some(r) = recorder {
+        let path = r.finish()?;
+        tracing::info!(actor = %cfg.id, path = %path.display(), "recording finished");
     }
     Ok(stats)
 }
@@ -229,6 +254,7 @@ fn collect(
     horizon: usize,
     actor: &str,
     rng: &mut ChaCha8Rng,
+    mut recorder: Option<&mut EnvRecorder>,
 ) -> anyhow::Result<RolloutChunk> {
     let n = env.len();
     let (layout_len, d, a) =
@@ -264,6 +290,9 @@ fn collect(
         let states = &c.obs[t * n * d..];
         let act = policy.act(&Observations { states, features: &objects.features, object: &index }, rng)?;
         env.step(&act.env_actions)?;
+        if let Some(r) = recorder.as_deref_mut() {
+            r.record_step(env)?;
+        }
         c.actions.extend_from_slice(&act.actions);
         c.log_probs.extend_from_slice(&act.log_probs);
         c.values.extend_from_slice(&act.values);

@@ -10,6 +10,7 @@
 //! - [`glam_bridge`]: the one place where nalgebra values meet parry/rapier's glam types.
 //! - [`env`]: what the grasping environment means: observation layout, reward, goals.
 //! - [`msg`]: the wire — the key expressions of a run and every message schema.
+//! - [`record`]: recordings — the MCAP channels of rollouts and runs, written and read back.
 #![deny(missing_docs)]
 
 pub mod env;
@@ -17,3 +18,4 @@ pub mod glam_bridge;
 pub mod hand;
 pub mod msg;
 pub mod objects;
+pub mod record;

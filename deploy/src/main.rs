@@ -79,10 +79,48 @@ enum Command {
         /// Stop after this many chunks.
         #[arg(long)]
         max_chunks: Option<u64>,
+        /// Record every step of every environment into this MCAP file (finished on
+        /// SIGINT/SIGTERM; see `unidex replay`).
+        #[arg(long)]
+        record: Option<std::path::PathBuf>,
         #[command(flatten)]
         net: cmd::roles::NetArgs,
         #[command(flatten)]
         objects: cmd::env::EnvArgs,
+    },
+    /// Record everything a run publishes — rollout chunks, each weights version, metrics —
+    /// into an MCAP file, until SIGINT/SIGTERM (the file is then finished properly).
+    Record {
+        /// The run's id.
+        #[arg(long)]
+        run: String,
+        #[command(flatten)]
+        net: cmd::roles::NetArgs,
+        /// The MCAP file to write.
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+    },
+    /// Read a recording: a summary of its episodes (returns, success, reward terms) and what
+    /// else it holds; `--resimulate` re-runs each episode from its seed and actions and checks
+    /// every state bit for bit. Exits 1 on a refused file, 2 when re-simulation differs.
+    Replay {
+        /// The MCAP file.
+        file: std::path::PathBuf,
+        /// Re-run the recorded episodes and compare every state.
+        #[arg(long)]
+        resimulate: bool,
+        /// Only this episode (0-based, in recording order).
+        #[arg(long)]
+        episode: Option<usize>,
+        /// Write one CSV trajectory per episode into this directory.
+        #[arg(long)]
+        export: Option<std::path::PathBuf>,
+        /// Print one JSON document instead of a summary.
+        #[arg(long)]
+        json: bool,
     },
     /// A live table of a run's metrics.
     Metrics {
@@ -119,8 +157,12 @@ fn main() -> ExitCode {
             cmd::roles::train(&run, actors, envs, &learner, &objects, json)
         }
         Command::Learner { run, net, learner } => cmd::roles::learner(&run, &net, &learner),
-        Command::Actor { run, id, envs, max_chunks, net, objects } => {
-            cmd::roles::actor(&run, id, envs, max_chunks, &net, &objects)
+        Command::Actor { run, id, envs, max_chunks, record, net, objects } => {
+            cmd::roles::actor(&run, id, envs, max_chunks, record, &net, &objects)
+        }
+        Command::Record { run, net, out, count } => cmd::record::record(&run, &net, &out, count),
+        Command::Replay { file, resimulate, episode, export, json } => {
+            return cmd::record::replay(&file, resimulate, episode, export.as_deref(), json);
         }
         Command::Metrics { run, net, json, csv, count, timeout } => {
             cmd::metrics::run(&run, &net, json, csv.as_ref(), count, timeout)

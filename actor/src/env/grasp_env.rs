@@ -44,6 +44,20 @@ pub struct EpisodeStats {
     pub sim_failure: bool,
 }
 
+/// Where an episode began: with the environment's parameters, pool and goal, this and the
+/// episode's actions determine every state of it (what a recording stores to re-simulate).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EpisodeOrigin {
+    /// The environment's generator stream.
+    pub stream: u64,
+    /// The generator's word position when the reset began.
+    pub rng_word_pos: u128,
+    /// Episodes this environment started before this one.
+    pub episode: u64,
+    /// The object's index in the pool.
+    pub object_index: usize,
+}
+
 /// Counters of bad input an environment absorbed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct EnvCounters {
@@ -71,6 +85,9 @@ pub struct GraspEnv {
     pool: Arc<ObjectPool>,
     params: Arc<EnvParams>,
     rng: ChaCha8Rng,
+    stream: u64,
+    /// Resets so far.
+    resets: u64,
     world: Option<Tabletop>,
     goal_override: Option<Goal>,
     episode: Episode,
@@ -82,6 +99,7 @@ pub struct GraspEnv {
 /// Per-episode values.
 #[derive(Clone, Debug, Default)]
 struct Episode {
+    origin: EpisodeOrigin,
     object: usize,
     step: u32,
     target: Point3<f32>,
@@ -125,6 +143,8 @@ impl GraspEnv {
             pool,
             params,
             rng,
+            stream,
+            resets: 0,
             world: None,
             goal_override: None,
             episode: Episode::default(),
@@ -142,6 +162,7 @@ impl GraspEnv {
     /// Starts a new episode: a random object of the pool in a random orientation, dropped and
     /// settled (not counted as steps), the hand above it, palm down, at a random yaw.
     pub fn reset(&mut self) -> Result<(), EnvError> {
+        let rng_word_pos = self.rng.get_word_pos();
         let index = self.rng.random_range(0..self.pool.len());
         let object = Arc::clone(self.pool.get(index));
         // A fresh world per episode: rapier's contact and solver caches carry history, and an
@@ -208,7 +229,11 @@ impl GraspEnv {
         } else {
             YawFrame::identity()
         };
+        let origin =
+            EpisodeOrigin { stream: self.stream, rng_word_pos, episode: self.resets, object_index: index };
+        self.resets += 1;
         self.episode = Episode {
+            origin,
             object: index,
             step: 0,
             target: start + Vector3::new(0.0, 0.0, self.params.lift_height),
@@ -360,6 +385,38 @@ impl GraspEnv {
             put(ObsField::GoalRootRot, &mut matrix(&goal.root_in_object.rotation).into_iter());
             put(ObsField::GoalJoints, &mut goal.joints.iter().copied());
         }
+    }
+
+    /// The environment's parameters.
+    pub fn params(&self) -> &EnvParams {
+        &self.params
+    }
+
+    /// The hand.
+    pub fn hand(&self) -> &HandSetup {
+        &self.hand
+    }
+
+    /// Where the current episode began.
+    pub fn origin(&self) -> EpisodeOrigin {
+        self.episode.origin
+    }
+
+    /// Makes the next [`GraspEnv::reset`] start the episode recorded as `origin` (same
+    /// stream): it re-draws that episode's object, orientation and goal.
+    pub fn rewind_to(&mut self, origin: &EpisodeOrigin) {
+        self.rng.set_word_pos(origin.rng_word_pos);
+        self.resets = origin.episode;
+    }
+
+    /// The goal given with [`GraspEnv::set_goal`], if any.
+    pub fn goal_override(&self) -> Option<&Goal> {
+        self.goal_override.as_ref()
+    }
+
+    /// The current object (mesh, pieces, cloud).
+    pub fn object(&self) -> &unidex_common::objects::PreparedObject {
+        self.pool.get(self.episode.object)
     }
 
     /// The simulator state after the last reset or step.

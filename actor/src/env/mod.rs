@@ -26,9 +26,9 @@ mod vec_env;
 
 pub use canonical::YawFrame;
 pub use error::EnvError;
-pub use grasp_env::{EnvCounters, EpisodeStats, GraspEnv, StepOutcome};
+pub use grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};
 pub use hand_setup::HandSetup;
 pub use object_pool::ObjectPool;
 pub use params::{DefaultGoal, EnvParams};
 pub use scripted::ScriptedGrasp;
-pub use vec_env::VecEnv;
+pub use vec_env::{StepTrace, VecEnv};

@@ -5,9 +5,26 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::grasp_env::{EnvCounters, EpisodeStats, GraspEnv};
+use super::grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};
 use super::object_pool::ObjectPool;
 use super::{EnvError, EnvParams, HandSetup};
+use crate::sim::SimState;
+
+/// What one environment did at the last step, kept while tracing is on (a recorder's input):
+/// the state is the one the step ended in, before any automatic reset.
+#[derive(Clone, Debug)]
+pub struct StepTrace {
+    /// The episode the step belongs to.
+    pub origin: EpisodeOrigin,
+    /// Steps taken in that episode, this one included.
+    pub step: u32,
+    /// The action row as given.
+    pub action: Vec<f32>,
+    /// Reward, terms, and the episode's statistics if it ended.
+    pub outcome: StepOutcome,
+    /// The state after the step.
+    pub state: SimState,
+}
 
 /// A vector of environments. After [`VecEnv::step`], row `i` of each array belongs to env `i`.
 pub struct VecEnv {
@@ -26,6 +43,8 @@ pub struct VecEnv {
     truncated: Vec<bool>,
     /// Episodes finished since the last [`VecEnv::drain_episodes`].
     finished: Vec<EpisodeStats>,
+    /// The last step's traces, one per env, while tracing is on.
+    traces: Option<Vec<StepTrace>>,
 }
 
 impl VecEnv {
@@ -56,6 +75,7 @@ impl VecEnv {
             reward_terms: vec![0.0; n * 4],
             truncated: vec![false; n],
             finished: Vec::new(),
+            traces: None,
         })
     }
 
@@ -81,7 +101,8 @@ impl VecEnv {
         if actions.len() != self.envs.len() * a_len {
             return Err(EnvError::ActionLength { expected: self.envs.len() * a_len, got: actions.len() });
         }
-        let finished: Vec<Option<EpisodeStats>> = self
+        let tracing = self.traces.is_some();
+        let results: Vec<(Option<EpisodeStats>, Option<StepTrace>)> = self
             .envs
             .par_iter_mut()
             .zip(actions.par_chunks(a_len))
@@ -92,6 +113,13 @@ impl VecEnv {
             .zip(self.truncated.par_iter_mut())
             .map(|((((((env, action), obs), final_obs), reward), terms), truncated)| {
                 let out = env.step(action)?;
+                let trace = tracing.then(|| StepTrace {
+                    origin: env.origin(),
+                    step: env.episode_step(),
+                    action: action.to_vec(),
+                    outcome: out,
+                    state: env.state().clone(),
+                });
                 *reward = out.reward;
                 terms.copy_from_slice(&out.terms.values());
                 *truncated = out.truncated;
@@ -103,11 +131,26 @@ impl VecEnv {
                     // The row already holds this episode's point cloud.
                     env.observe_state(obs);
                 }
-                Ok(out.episode)
+                Ok((out.episode, trace))
             })
             .collect::<Result<_, EnvError>>()?;
+        let (finished, traces): (Vec<_>, Vec<_>) = results.into_iter().unzip();
         self.finished.extend(finished.into_iter().flatten());
+        if tracing {
+            self.traces = Some(traces.into_iter().flatten().collect());
+        }
         Ok(())
+    }
+
+    /// Keep (or stop keeping) a [`StepTrace`] of every env at every step.
+    pub fn set_tracing(&mut self, on: bool) {
+        self.traces = on.then(Vec::new);
+    }
+
+    /// The last step's traces, one per env in env order (empty before the first traced step
+    /// or while tracing is off).
+    pub fn traces(&self) -> &[StepTrace] {
+        self.traces.as_deref().unwrap_or(&[])
     }
 
     /// N × obs_len current observations.

@@ -8,7 +8,7 @@ const SCHEMA: &str = "unidex.metrics";
 
 /// What the learner publishes after every update on `unidex/<run>/metrics`. Plain JSON so any
 /// zenoh client can read it; `schema` and `schema_version` as in every message.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Metrics {
     /// Always `unidex.metrics`.
     pub schema: String,
@@ -51,7 +51,7 @@ pub struct Metrics {
 }
 
 /// The losses of one update (means over its minibatches).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Losses {
     /// Clipped surrogate policy loss.
     pub policy: f64,

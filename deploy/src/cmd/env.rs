@@ -11,6 +11,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_actor::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
+use unidex_actor::record::{EnvRecorder, env_setup};
 use unidex_common::env::RewardTerms;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
 
@@ -47,6 +48,9 @@ pub enum EnvCommand {
         envs: usize,
         #[command(flatten)]
         objects: EnvArgs,
+        /// Record every step into this MCAP file (see `unidex replay`).
+        #[arg(long)]
+        record: Option<PathBuf>,
         /// Print one JSON document instead of a summary.
         #[arg(long)]
         json: bool,
@@ -92,6 +96,11 @@ pub struct EnvArgs {
 }
 
 impl EnvArgs {
+    /// The manifest given, if any (`None`: the bundled set).
+    pub(crate) fn manifest(&self) -> Option<&std::path::Path> {
+        self.manifest.as_deref()
+    }
+
     pub(crate) fn env_params(&self) -> anyhow::Result<EnvParams> {
         let mut params = match &self.params {
             Some(path) => {
@@ -148,8 +157,8 @@ pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     pool.install(|| match cmd {
         EnvCommand::Bench { envs, steps, objects, .. } => bench(envs, steps, &objects),
-        EnvCommand::Rollout { policy, episodes, envs, objects, json, .. } => {
-            rollout(policy, episodes, envs, &objects, json)
+        EnvCommand::Rollout { policy, episodes, envs, objects, record, json } => {
+            rollout(policy, episodes, envs, &objects, record.as_deref(), json)
         }
     })
 }
@@ -214,11 +223,19 @@ fn rollout(
     episodes: usize,
     envs: usize,
     objects: &EnvArgs,
+    record: Option<&std::path::Path>,
     json_out: bool,
 ) -> anyhow::Result<()> {
     let params = objects.env_params()?;
     let (hand, pool) = setup(envs, objects, &params)?;
-    let mut env = VecEnv::new(envs, Arc::clone(&hand), pool, params.clone())?;
+    let mut env = VecEnv::new(envs, Arc::clone(&hand), Arc::clone(&pool), params.clone())?;
+    let mut recorder = match record {
+        Some(path) => {
+            let setup = env_setup(&params, objects.manifest(), &pool);
+            Some(EnvRecorder::create(path, "unidex env rollout", setup, &mut env)?)
+        }
+        None => None,
+    };
     let a_len = hand.action_len();
     let o_len = hand.layout.len();
     let mut scripted = ScriptedGrasp::new(&hand, &params.sim, params.lift_height, envs);
@@ -238,6 +255,9 @@ fn rollout(
             }
         }
         env.step(&actions)?;
+        if let Some(r) = recorder.as_mut() {
+            r.record_step(&env)?;
+        }
         for e in env.drain_episodes() {
             if done.len() < episodes {
                 bar.inc(1);
@@ -246,6 +266,10 @@ fn rollout(
         }
     }
     bar.finish_and_clear();
+    if let Some(r) = recorder {
+        let path = r.finish()?;
+        tracing::info!(path = %path.display(), "recording finished");
+    }
     let n = done.len() as f32;
     let mean = |f: &dyn Fn(&EpisodeStats) -> f32| done.iter().map(f).sum::<f32>() / n;
     let terms: serde_json::Map<String, serde_json::Value> = RewardTerms::NAMES

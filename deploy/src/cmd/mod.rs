@@ -5,4 +5,5 @@ pub mod env;
 pub mod hand;
 pub mod metrics;
 pub mod objects;
+pub mod record;
 pub mod roles;

@@ -13,7 +13,7 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use unidex_actor::env::{HandSetup, ObjectPool};
-use unidex_actor::worker::{self, WorkerConfig};
+use unidex_actor::worker::{self, RecordTo, WorkerConfig};
 use unidex_common::env::ObsConfig;
 use unidex_common::msg::{Keys, Metrics};
 use unidex_learner::trainer::{self, Trainer, TrainerConfig};
@@ -73,6 +73,11 @@ pub struct LearnerArgs {
     /// Hyper-parameter preset: `paper`, `cpu` or `smoke`.
     #[arg(long, default_value = "cpu")]
     preset: String,
+    /// A JSON file of hyper-parameters (any subset of the preset's fields, e.g.
+    /// `{"init_noise_std": 0.4}`) that override the preset's; a `net` object replaces the
+    /// preset's whole network block.
+    #[arg(long)]
+    ppo: Option<PathBuf>,
     /// Samples (steps × environments, over all actors) per update [default: the preset's].
     #[arg(long)]
     samples_per_update: Option<usize>,
@@ -100,8 +105,23 @@ pub struct LearnerArgs {
 }
 
 impl LearnerArgs {
+    /// The preset with the `--ppo` file's fields over it.
+    fn ppo_config(&self) -> anyhow::Result<PpoConfig> {
+        let preset = PpoConfig::preset(&self.preset)?;
+        let Some(path) = &self.ppo else { return Ok(preset) };
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let overrides: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_str(&text).with_context(|| format!("{}: not a JSON object", path.display()))?;
+        let serde_json::Value::Object(mut merged) = serde_json::to_value(&preset)? else {
+            unreachable!("a config serialises to an object")
+        };
+        merged.extend(overrides);
+        serde_json::from_value(serde_json::Value::Object(merged))
+            .with_context(|| format!("{}: not valid PPO hyper-parameters", path.display()))
+    }
+
     fn trainer(&self, run: &str) -> anyhow::Result<Trainer> {
-        let ppo = PpoConfig::preset(&self.preset)?;
+        let ppo = self.ppo_config()?;
         let obs = obs_config(&ppo);
         let hand = HandSetup::shadow_hand(&obs)?;
         let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
@@ -132,7 +152,7 @@ fn obs_config(ppo: &PpoConfig) -> ObsConfig {
 }
 
 /// Sets `stop` on SIGINT or SIGTERM, so roles finish cleanly (the learner checkpoints).
-fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
+pub(crate) fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
@@ -158,13 +178,15 @@ pub fn actor(
     id: Option<String>,
     envs: usize,
     max_chunks: Option<u64>,
+    record: Option<PathBuf>,
     net: &NetArgs,
     objects: &EnvArgs,
 ) -> anyhow::Result<()> {
     let keys = Keys::new(run)?;
     let stop = stop_on_signal()?;
     let id = id.unwrap_or_else(|| format!("actor-{}", std::process::id()));
-    let cfg = WorkerConfig { id, envs, env: objects.env_params()?, max_chunks };
+    let record = record.map(|path| RecordTo { path, manifest: objects.manifest().map(Into::into) });
+    let cfg = WorkerConfig { id, envs, env: objects.env_params()?, max_chunks, record };
     let pool = Arc::new(objects.pool()?);
     let session = net.open()?;
     // The environments step on this many threads (default: all cores).
@@ -218,6 +240,7 @@ pub fn train(
                     envs,
                     env: unidex_actor::env::EnvParams { seed: env.seed + k as u64, ..env.clone() },
                     max_chunks: None,
+                    record: None,
                 };
                 let (session, keys, pool, stop) = (&session, &keys, Arc::clone(&pool), &stop);
                 scope.spawn(move || {

@@ -83,8 +83,8 @@ fn learner(run: &str, endpoint: &str, dir: &Path, resume: bool) -> Proc {
     spawn(&args, if resume { Read::Log } else { Read::Nothing })
 }
 
-fn actor(run: &str, endpoint: &str, id: &str) -> Proc {
-    let args = [
+fn actor(run: &str, endpoint: &str, id: &str, record: Option<&Path>) -> Proc {
+    let mut args = vec![
         "actor",
         "--run",
         run,
@@ -103,6 +103,9 @@ fn actor(run: &str, endpoint: &str, id: &str) -> Proc {
         "--max-objects",
         "1",
     ];
+    if let Some(path) = record {
+        args.extend(["--record", path.to_str().unwrap()]);
+    }
     spawn(&args, Read::Nothing)
 }
 
@@ -141,8 +144,10 @@ fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let learner1 = learner(&run, &endpoint, dir.path(), false);
     let (_metrics, rx) = metrics(&run, &endpoint);
-    let a1 = actor(&run, &endpoint, "a1");
-    let _a2 = actor(&run, &endpoint, "a2");
+    let a1 = actor(&run, &endpoint, "a1", None);
+    // One actor records its every step: its policy's actions must re-simulate exactly.
+    let recording = dir.path().join("a2.mcap");
+    let a2 = actor(&run, &endpoint, "a2", Some(&recording));
     let both = wait_for(&rx, 240, "two actors and three updates", |m| {
         m["actors"] == 2 && m["updates"].as_u64() >= Some(3)
     });
@@ -155,7 +160,7 @@ fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
     wait_for(&rx, 60, "updates with one actor", |m| m["actors"] == 1 && m["updates"].as_u64() > Some(v + 2));
 
     // A new actor joins and contributes.
-    let _a3 = actor(&run, &endpoint, "a3");
+    let _a3 = actor(&run, &endpoint, "a3", None);
     wait_for(&rx, 120, "the new actor", |m| m["actors"] == 2);
 
     // Bad messages on the rollout key are refused and counted; training goes on.
@@ -186,6 +191,17 @@ fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
     assert_eq!(logged_version(&log, " update"), last + 1, "the version line does not continue");
     // The actors follow the resumed learner.
     wait_for(&rx, 60, "the actors following", |m| m["updates"].as_u64() > Some(last + 3) && m["actors"] == 2);
+
+    // SIGTERM finishes the recording; replay re-simulates the policy's episodes bit for bit.
+    assert!(a2.terminate().success());
+    let replay = Command::new(env!("CARGO_BIN_EXE_unidex"))
+        .args(["replay", recording.to_str().unwrap(), "--resimulate", "--json"])
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let summary: Value = serde_json::from_slice(&replay.stdout).unwrap();
+    assert_eq!(summary["bit_exact"], true, "{summary}");
+    assert!(summary["resimulation"]["steps"].as_u64() > Some(100), "{summary}");
 }
 
 /// The `version=` of the first log line containing `what`, within two minutes.

@@ -105,7 +105,7 @@ enum Command {
     },
     /// Read a recording: a summary of its episodes (returns, success, reward terms) and what
     /// else it holds; `--resimulate` re-runs each episode from its seed and actions and checks
-    /// every state bit for bit. Exits 1 on a refused file, 2 when re-simulation differs.
+    /// every state bit for bit. Exits 1 on a refused file, 3 when re-simulation differs.
     Replay {
         /// The MCAP file.
         file: std::path::PathBuf,

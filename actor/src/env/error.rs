@@ -34,6 +34,9 @@ pub enum EnvError {
         /// Values given.
         got: usize,
     },
+    /// Environment parameters no episode can run with.
+    #[error("environment parameters: {0}")]
+    Params(String),
     /// `step` before the first `reset`.
     #[error("step called before reset")]
     NotReset,

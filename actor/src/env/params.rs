@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 use unidex_common::env::{ObsConfig, RewardParams};
 
+use super::EnvError;
 use crate::sim::{SimParams, TopDownSqueeze};
 
 /// Parameters of the grasping environment (§B.2, §C.1). Lengths in metres.
@@ -65,6 +66,22 @@ impl Default for EnvParams {
     }
 }
 
+impl EnvParams {
+    /// Refuses values no episode can run with, naming the field (the physics' own are checked
+    /// when a world is built).
+    pub fn validate(&self) -> Result<(), EnvError> {
+        if let Some(q) = self.drop_rotation {
+            let norm = q.iter().map(|x| x * x).sum::<f32>().sqrt();
+            if !norm.is_finite() || norm < 1e-6 {
+                return Err(EnvError::Params(format!(
+                    "drop_rotation {q:?} is not a rotation (its norm is {norm})"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The goal an episode gets when none is given: the top-down squeeze of
 /// [`TopDownSqueeze`] over the settled object, the hand closing across the object's narrower
 /// horizontal side (in one of its two senses, at random).
@@ -103,5 +120,13 @@ mod tests {
         assert_eq!(p.min_root_height, 0.015);
         assert_eq!(p.seed, 0);
         assert_eq!((p.default_goal.reach_to_far_edge, p.default_goal.min_reach), (0.14, 0.06));
+        assert_eq!(p.drop_rotation, None);
+        p.validate().unwrap();
+    }
+
+    #[test]
+    fn a_zero_drop_rotation_is_refused_by_name() {
+        let p = EnvParams { drop_rotation: Some([0.0; 4]), ..EnvParams::default() };
+        assert!(p.validate().unwrap_err().to_string().contains("drop_rotation"));
     }
 }

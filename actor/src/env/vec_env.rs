@@ -55,6 +55,7 @@ impl VecEnv {
         pool: Arc<ObjectPool>,
         params: EnvParams,
     ) -> Result<Self, EnvError> {
+        params.validate()?;
         let params = Arc::new(params);
         let mut envs: Vec<GraspEnv> = (0..n)
             .map(|i| GraspEnv::new(Arc::clone(&hand), Arc::clone(&pool), Arc::clone(&params), i as u64))

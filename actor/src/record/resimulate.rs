@@ -90,6 +90,7 @@ pub fn resimulate(rec: &Recording, only: Option<usize>) -> Result<Resimulation, 
     let setup = rec.info().env.clone().ok_or_else(|| setup_err("it holds no environment episodes".into()))?;
     let params: EnvParams = serde_json::from_value(setup.params.clone())
         .map_err(|e| setup_err(format!("its environment parameters do not parse: {e}")))?;
+    params.validate()?;
     if setup.hand != "shadow_hand" {
         return Err(setup_err(format!("hand {:?}: only the bundled shadow_hand can be rebuilt", setup.hand)));
     }

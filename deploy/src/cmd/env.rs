@@ -243,7 +243,10 @@ fn rollout(
     let mut actions = vec![0.0f32; envs * a_len];
     let mut done: Vec<EpisodeStats> = Vec::with_capacity(episodes);
     let bar = progress(episodes as u64, "episodes");
-    while done.len() < episodes {
+    // SIGINT/SIGTERM end the rollout early: the recording is finished, the episodes done so
+    // far are reported.
+    let stop = super::roles::stop_on_signal()?;
+    while done.len() < episodes && !stop.load(std::sync::atomic::Ordering::Relaxed) {
         for i in 0..envs {
             let row = &mut actions[i * a_len..(i + 1) * a_len];
             match policy {
@@ -270,7 +273,7 @@ fn rollout(
         let path = r.finish()?;
         tracing::info!(path = %path.display(), "recording finished");
     }
-    let n = done.len() as f32;
+    let n = done.len().max(1) as f32;
     let mean = |f: &dyn Fn(&EpisodeStats) -> f32| done.iter().map(f).sum::<f32>() / n;
     let terms: serde_json::Map<String, serde_json::Value> = RewardTerms::NAMES
         .iter()

@@ -70,7 +70,8 @@ pub fn record(run: &str, net: &NetArgs, out: &Path, count: Option<u64>) -> anyho
     Ok(())
 }
 
-/// `unidex replay`: exit code 0, 1 on an error (refused file), 2 when re-simulation differs.
+/// `unidex replay`: exit code 0, 1 on an error (refused file), 3 when re-simulation differs
+/// (2 is clap's usage error).
 pub fn replay(
     file: &Path,
     resim: bool,
@@ -80,7 +81,7 @@ pub fn replay(
 ) -> ExitCode {
     match replay_inner(file, resim, episode, export, json_out) {
         Ok(true) => ExitCode::SUCCESS,
-        Ok(false) => ExitCode::from(2),
+        Ok(false) => ExitCode::from(3),
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

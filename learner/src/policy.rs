@@ -292,12 +292,10 @@ impl ActorCritic {
         let means = cache.output().to_vec();
         let values = self.values_of(&x, rows);
         let log_std = self.log_std();
-        let actions: Vec<f32> = means
-            .chunks_exact(self.dims.action)
-            .flat_map(|mu| {
-                mu.iter().zip(log_std).map(|(m, l)| m + l.exp() * normal(rng) as f32).collect::<Vec<_>>()
-            })
-            .collect();
+        let mut actions = Vec::with_capacity(means.len());
+        for mu in means.chunks_exact(self.dims.action) {
+            actions.extend(mu.iter().zip(log_std).map(|(m, l)| m + l.exp() * normal(rng) as f32));
+        }
         let log_probs = self.gaussian_log_probs(&means, &actions);
         let env_actions = actions.iter().map(|x| x.clamp(-self.clip_actions, self.clip_actions)).collect();
         Ok(Act { actions, env_actions, log_probs, values, means })

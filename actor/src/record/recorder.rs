@@ -6,8 +6,7 @@ use std::path::Path;
 use nalgebra::{Isometry3, Translation3};
 use unidex_common::record::foxglove::{self, FrameTransforms, SceneUpdate, Time};
 use unidex_common::record::{
-    EnvSetup, EpisodeEnd, EpisodeStart, RECORDING_VERSION, RecordError, Recorder, RecordingInfo, StepRecord,
-    Topic,
+    EnvSetup, EpisodeEnd, EpisodeStart, RecordError, Recorder, RecordingInfo, StepRecord, Topic,
 };
 
 use super::{pose, state_record, terms_record};
@@ -29,12 +28,7 @@ impl EnvRecorder {
     /// first episode start.
     pub fn create(path: &Path, source: &str, setup: EnvSetup, vec: &mut VecEnv) -> Result<Self, RecordError> {
         let step_ns = (f64::from(setup.control_dt) * 1e9).round() as u64;
-        let info = RecordingInfo {
-            recording_version: RECORDING_VERSION,
-            unidex_version: env!("CARGO_PKG_VERSION").to_owned(),
-            source: source.to_owned(),
-            env: Some(setup),
-        };
+        let info = RecordingInfo::new(source, Some(setup));
         vec.set_tracing(true);
         let mut me = Self {
             recorder: Recorder::create(path, &info)?,

@@ -19,6 +19,19 @@ pub struct RecordingInfo {
     pub env: Option<EnvSetup>,
 }
 
+impl RecordingInfo {
+    /// The info this build writes: its layout version and unidex version, `source` and `env`.
+    #[must_use]
+    pub fn new(source: &str, env: Option<EnvSetup>) -> Self {
+        Self {
+            recording_version: super::RECORDING_VERSION,
+            unidex_version: env!("CARGO_PKG_VERSION").to_owned(),
+            source: source.to_owned(),
+            env,
+        }
+    }
+}
+
 /// Everything an episode depends on besides its start record and its actions.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct EnvSetup {

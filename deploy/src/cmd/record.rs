@@ -12,9 +12,7 @@ use anyhow::{Context, anyhow};
 use serde_json::json;
 use unidex_actor::record::resimulate;
 use unidex_common::msg::{Keys, Metrics, RolloutChunk, WeightsMsg};
-use unidex_common::record::{
-    EpisodeEnd, RECORDING_VERSION, Recorder, Recording, RecordingInfo, StepRecord, Topic,
-};
+use unidex_common::record::{EpisodeEnd, Recorder, Recording, RecordingInfo, StepRecord, Topic};
 use zenoh::Wait;
 
 use super::roles::{NetArgs, stop_on_signal};
@@ -25,12 +23,7 @@ pub fn record(run: &str, net: &NetArgs, out: &Path, count: Option<u64>) -> anyho
     let stop = stop_on_signal()?;
     let session = net.open()?;
     let everything = session.declare_subscriber(keys.everything()).wait().map_err(|e| anyhow!(e))?;
-    let info = RecordingInfo {
-        recording_version: RECORDING_VERSION,
-        unidex_version: env!("CARGO_PKG_VERSION").to_owned(),
-        source: format!("unidex record --run {run}"),
-        env: None,
-    };
+    let info = RecordingInfo::new(&format!("unidex record --run {run}"), None);
     let mut recorder = Recorder::create(out, &info)?;
     tracing::info!(run, out = %out.display(), "recording; SIGINT or SIGTERM finishes the file");
     let (weights_key, metrics_key, rollouts) = (keys.weights(), keys.metrics(), keys.all_rollouts());

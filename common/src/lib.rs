@@ -9,6 +9,8 @@
 //!   convex decomposition, surface point clouds, splits and manifests.
 //! - [`glam_bridge`]: the one place where nalgebra values meet parry/rapier's glam types.
 //! - [`env`]: what the grasping environment means: observation layout, reward, goals.
+//! - [`metrics`]: the grasp metrics of §C.3.1 — Q1 (the ε-metric), object and table
+//!   penetration, and the diversity of grasp sets.
 //! - [`msg`]: the wire — the key expressions of a run and every message schema.
 //! - [`record`]: recordings — the MCAP channels of rollouts and runs, written and read back.
 #![deny(missing_docs)]
@@ -16,6 +18,7 @@
 pub mod env;
 pub mod glam_bridge;
 pub mod hand;
+pub mod metrics;
 pub mod msg;
 pub mod objects;
 pub mod record;

@@ -145,7 +145,7 @@ fn splits_are_disjoint_cover_everything_and_are_stable() {
         per_category.entry(c).or_default().insert(splits[o]);
     }
     let unseen: Vec<_> = per_category.iter().filter(|(_, s)| s.contains(&Split::UnseenCategory)).collect();
-    assert_eq!(unseen.len(), 3, "round(0.2 * 16) categories held out");
+    assert_eq!(unseen.len(), 3, "round(0.2 * 17) categories held out");
     for (c, s) in &per_category {
         if s.contains(&Split::UnseenCategory) {
             assert_eq!(s.len(), 1, "{c}: a held-out category is held out whole");

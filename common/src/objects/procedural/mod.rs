@@ -3,7 +3,7 @@
 //!
 //! Instance `k` of a category under a library seed is a pure function of the three, so a
 //! manifest only needs to name them. Families, one file each: `polyhedral` (hulls and
-//! prisms), `revolved` (solids of revolution), `parametric` (superquadrics and tori) and
+//! prisms), `revolved` (solids of revolution), `parametric` (spheres, superquadrics and tori) and
 //! `compound` (unions of parts), all built from the builders in `surface`.
 
 mod compound;
@@ -60,11 +60,14 @@ pub enum Category {
     Cross,
     /// A handle with a block or drum head (a union of two parts).
     Hammer,
+    /// Balls: spheres from coarsely faceted to smooth, with small seeded dents.
+    Sphere,
 }
 
 impl Category {
     /// Every category, in a fixed order (the order of the bundled set and of `objects list`).
-    pub const ALL: [Category; 16] = [
+    /// New categories go at the end, so the objects already in a set keep their places.
+    pub const ALL: [Category; 17] = [
         Self::Box,
         Self::RoundedBox,
         Self::ConvexPolytope,
@@ -81,6 +84,7 @@ impl Category {
         Self::TShape,
         Self::Cross,
         Self::Hammer,
+        Self::Sphere,
     ];
 
     /// The snake_case name used in manifests, ids and on the command line.
@@ -103,6 +107,7 @@ impl Category {
             Self::TShape => "t_shape",
             Self::Cross => "cross",
             Self::Hammer => "hammer",
+            Self::Sphere => "sphere",
         }
     }
 
@@ -135,6 +140,7 @@ impl Category {
             Self::TShape => polyhedral::t_shape(rng),
             Self::Cross => polyhedral::cross(rng),
             Self::Hammer => Ok(compound::hammer(rng)),
+            Self::Sphere => Ok(parametric::sphere(rng)),
         }
         .map_err(|e| e.with_object(&id))?;
         check(&mesh).map_err(|d| ObjectError::Degenerate(d).with_object(&id))?;

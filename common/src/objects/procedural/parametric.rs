@@ -1,4 +1,4 @@
-//! Smooth closed parametric solids: ellipsoids, superellipsoids and tori.
+//! Smooth closed parametric solids: spheres, ellipsoids, superellipsoids and tori.
 
 use nalgebra::{Point3, Vector3};
 use rand::Rng;
@@ -35,6 +35,33 @@ fn superellipsoid_mesh(axes: Vector3<f32>, e1: f32, e2: f32) -> Mesh {
         })
         .collect();
     capped_rings(Point3::new(0.0, 0.0, -axes.z), &rings, Point3::new(0.0, 0.0, axes.z))
+}
+
+/// A ball: a UV sphere of 8 to 24 rings and 12 to 48 points per ring, from visibly faceted to
+/// smooth, each vertex moved along its own ray by up to 3% of the radius (dents, moulding
+/// seams). Canonicalised, every sphere is the same unit ball, so the tessellation and the dents
+/// are what make its instances differ. Moving vertices along their rays keeps the surface
+/// star-shaped about the centre: it stays closed and cannot fold over itself.
+pub(super) fn sphere(rng: &mut impl Rng) -> Mesh {
+    use std::f32::consts::{FRAC_PI_2, PI, TAU};
+    let ring_count = rng.random_range(8..=RINGS);
+    let segments = rng.random_range(12..=SEGMENTS);
+    let dent = rng.random_range(0.0..0.03f32);
+    let mut on_ray = |d: Vector3<f32>| Point3::from(d * (1.0 + dent * rng.random_range(-1.0..=1.0f32)));
+    let bottom = on_ray(-Vector3::z());
+    let rings: Vec<Vec<_>> = (1..ring_count)
+        .map(|i| {
+            let eta = -FRAC_PI_2 + PI * i as f32 / ring_count as f32;
+            (0..segments)
+                .map(|j| {
+                    let omega = TAU * j as f32 / segments as f32;
+                    on_ray(Vector3::new(eta.cos() * omega.cos(), eta.cos() * omega.sin(), eta.sin()))
+                })
+                .collect()
+        })
+        .collect();
+    let top = on_ray(Vector3::z());
+    capped_rings(bottom, &rings, top)
 }
 
 /// An ellipsoid with axis ratios up to 1:2.5, near-spheres included.

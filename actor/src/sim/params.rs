@@ -72,8 +72,15 @@ pub struct SimParams {
     /// Start each step's joint impulses from the last step's (`warmstart_joints`).
     /// Default false.
     pub warmstart_joints: bool,
-    /// Gravitational acceleration along −z (m/s²). Default 9.81.
+    /// Gravitational acceleration (m/s²), along `gravity_direction`. Default 9.81.
     pub gravity: f32,
+    /// The direction gravity pulls in (world frame; normalised when the world is built, so
+    /// any non-zero length will do). Default [0, 0, −1], down onto the table. Grasp
+    /// validation turns it to each of the six axis directions.
+    pub gravity_direction: [f32; 3],
+    /// Whether the world has the table top (the half-space below z = 0). Default true. Grasp
+    /// validation holds the object in the hand alone, with no table to rest it on.
+    pub table: bool,
     /// Gravity on the hand as a fraction of `gravity`. Default 0: as in the reference's
     /// simulator setup the hand floats, the arm that would carry it is not simulated.
     pub hand_gravity_scale: f32,
@@ -147,6 +154,8 @@ impl Default for SimParams {
             stabilization_iterations: 1,
             warmstart_joints: false,
             gravity: 9.81,
+            gravity_direction: [0.0, 0.0, -1.0],
+            table: true,
             hand_gravity_scale: 0.0,
             object_density: 500.0,
             object_friction: 2.0,
@@ -177,6 +186,13 @@ impl Default for SimParams {
 }
 
 impl SimParams {
+    /// Gravity as a world vector (m/s²): `gravity` along the normalised `gravity_direction`.
+    #[must_use]
+    pub fn gravity_vector(&self) -> nalgebra::Vector3<f32> {
+        let [x, y, z] = self.gravity_direction;
+        nalgebra::Vector3::new(x, y, z).normalize() * self.gravity
+    }
+
     /// Length of one physics step (s).
     #[must_use]
     pub fn dt(&self) -> f32 {
@@ -233,6 +249,14 @@ impl SimParams {
                 return Err(bad(name, value, "a finite number >= 0"));
             }
         }
+        let direction = nalgebra::Vector3::from(self.gravity_direction);
+        if !(direction.iter().all(|v| v.is_finite()) && direction.norm() > 1e-6) {
+            return Err(SimError::InvalidParam {
+                name: "gravity_direction",
+                value: format!("{:?}", self.gravity_direction),
+                rule: "a finite, non-zero vector",
+            });
+        }
         for (name, value) in [
             ("substeps", self.substeps),
             ("solver_iterations", self.solver_iterations),
@@ -256,6 +280,8 @@ mod tests {
         assert_eq!((p.control_hz, p.substeps, p.solver_iterations), (60.0, 1, 6));
         assert_eq!((p.pgs_iterations, p.warmstart_joints), (1, false));
         assert_eq!((p.gravity, p.hand_gravity_scale, p.object_density), (9.81, 0.0, 500.0));
+        assert_eq!((p.gravity_direction, p.table), ([0.0, 0.0, -1.0], true));
+        assert_eq!(p.gravity_vector(), nalgebra::Vector3::new(0.0, 0.0, -9.81));
         assert_eq!((p.object_friction, p.hand_friction, p.table_friction), (2.0, 1.0, 0.5));
         assert_eq!((p.contact_prediction, p.contact_recycling), (0.02, true));
         assert_eq!(
@@ -289,5 +315,7 @@ mod tests {
         assert!(p.validate().unwrap_err().to_string().contains("object_density"));
         let p = SimParams { substeps: 0, ..SimParams::default() };
         assert!(p.validate().unwrap_err().to_string().contains("substeps"));
+        let p = SimParams { gravity_direction: [0.0; 3], ..SimParams::default() };
+        assert!(p.validate().unwrap_err().to_string().contains("gravity_direction"));
     }
 }

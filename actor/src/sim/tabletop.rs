@@ -17,8 +17,8 @@ use super::params::SimParams;
 use super::scene;
 use super::state::SimState;
 
-/// One tabletop world: the table top at z = 0, one object (its convex pieces as one rigid
-/// body), the hand with its 6-DoF root.
+/// One tabletop world: the table top at z = 0 (unless [`SimParams::table`] is off), one object
+/// (its convex pieces as one rigid body), the hand with its 6-DoF root.
 ///
 /// Same calls on two worlds built alike give bit-identical states. A world's future depends
 /// on its whole history (rapier keeps contact and solver caches), so for a trajectory that
@@ -64,7 +64,8 @@ impl Tabletop {
     pub fn new(hand: &HandModel, object_pieces: &[Mesh], params: &SimParams) -> Result<Self, SimError> {
         params.validate()?;
         let mut world = PhysicsWorld::new();
-        world.gravity = Vector::new(0.0, 0.0, -params.gravity);
+        let gravity = params.gravity_vector();
+        world.gravity = Vector::new(gravity.x, gravity.y, gravity.z);
         world.integration_parameters = IntegrationParameters {
             dt: params.dt(),
             num_solver_iterations: params.solver_iterations as usize,
@@ -79,7 +80,9 @@ impl Tabletop {
             contact_softness: SpringCoefficients::new(params.contact_frequency, params.contact_damping_ratio),
             ..IntegrationParameters::default()
         };
-        scene::add_table(&mut world.bodies, &mut world.colliders, params);
+        if params.table {
+            scene::add_table(&mut world.bodies, &mut world.colliders, params);
+        }
         let object = scene::add_object(&mut world.bodies, &mut world.colliders, object_pieces, params)?;
         let sim_hand = Hand::build(&mut world, hand, params)?;
         let drive = Drive::new(hand, sim_hand.targets());

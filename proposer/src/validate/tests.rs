@@ -1,0 +1,152 @@
+//! Validation of hand-made grasps of a box: an enveloping grasp holds, a penetrating one and an
+//! open hand do not.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand::seq::IndexedRandom;
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::energy::{Energy, EnergyWeights, Workspace};
+use crate::test_support::prepared_box;
+
+/// Half extents of the grasped box (palm frame x, y, z): 5 × 2.4 × 6 cm, thin enough in y for
+/// the fingers to hook over it.
+const HALF: [f32; 3] = [0.025, 0.012, 0.03];
+
+/// The palm frame is the world here: the box against the palm (whose face is y = −0.0111),
+/// its top 1.2 cm below the knuckles and clear of the thumb's base (x > 0.021).
+fn box_against_the_palm() -> (SceneObject, unidex_common::objects::PreparedObject) {
+    let prepared = prepared_box(HALF);
+    let pose = Isometry3::from_parts(
+        Translation3::new(-0.005, -0.0113 - f64::from(HALF[1]), 0.083 - f64::from(HALF[2])),
+        UnitQuaternion::identity(),
+    );
+    (SceneObject::from_prepared(&prepared, pose).unwrap(), prepared)
+}
+
+/// Closes `joint` of `state` in 0.01 rad steps (coupling after each) while the object stays
+/// less than `depth` inside the hand; returns whether it stopped on the object.
+fn close(
+    validator: &Validator<'_>,
+    object: &SceneObject,
+    state: &mut HandState,
+    joint: usize,
+    depth: f32,
+) -> bool {
+    let coupling = validator.hand.coupling();
+    let limit = validator.hand.model().joints[joint].upper;
+    while state.joints[joint] < limit {
+        let mut next = state.clone();
+        next.joints[joint] = (next.joints[joint] + 0.01).min(limit);
+        coupling.apply(&mut next.joints).unwrap();
+        if validator.penetration(object, &next).unwrap() > depth {
+            return true;
+        }
+        *state = next;
+    }
+    false
+}
+
+/// The enveloping grasp: palm on the box's near face, each finger hooked (middle and distal
+/// bent) and swung over the top until it touches the far face; the thumb closed onto the side.
+fn enveloping(validator: &Validator<'_>, object: &SceneObject) -> HandState {
+    let model = validator.hand.model();
+    let j = |name: &str| model.joint_index(name).unwrap();
+    let mut state = HandState {
+        translation: Vector3::zeros(),
+        rotation: UnitQuaternion::identity(),
+        joints: vec![0.0; model.dof()],
+    };
+    for finger in ["FF", "MF", "RF", "LF"] {
+        state.joints[j(&format!("{finger}J1"))] = 1.2;
+    }
+    state.joints[j("THJ4")] = 1.0;
+    validator.hand.coupling().apply(&mut state.joints).unwrap();
+    assert_eq!(validator.penetration(object, &state).unwrap(), 0.0, "the open hook already touches");
+    let touched: Vec<bool> = ["MFJ2", "RFJ2", "LFJ2", "THJ3"]
+        .iter()
+        .map(|name| close(validator, object, &mut state, j(name), 0.0004))
+        .collect();
+    assert!(touched[..3].iter().all(|&t| t), "fingers that reach nothing: {touched:?}");
+    state
+}
+
+/// The lowest E_fc over random choices of 4 contacts among the candidates within 2 mm of the
+/// object (E_dis of the choice small as well).
+fn best_force_closure(hand: &SynthHand, object: &SceneObject, state: &HandState) -> (f64, f64) {
+    let energy = Energy::new(hand, object, EnergyWeights::default());
+    let ws = &mut Workspace::new(hand);
+    let mut poses = vec![Isometry3::identity(); hand.chain().link_count()];
+    hand.chain().forward(state, &mut poses).unwrap();
+    let near: Vec<usize> = (0..hand.contact_pool().len())
+        .filter(|&i| {
+            let p = hand.contact_pool()[i];
+            object.signed_distance(&(poses[p.link] * p.pos)).distance.abs() < 0.002
+        })
+        .collect();
+    assert!(near.len() >= 4, "only {} candidates touch", near.len());
+    let rng = &mut ChaCha8Rng::seed_from_u64(0);
+    (0..2000)
+        .map(|_| {
+            let contacts: Vec<usize> = near.choose_multiple(rng, 4).copied().collect();
+            let terms = energy.evaluate(state, &contacts, ws, None).unwrap();
+            (terms.fc, terms.dis)
+        })
+        .fold((f64::INFINITY, 0.0), |best, t| if t.0 < best.0 { t } else { best })
+}
+
+/// The enveloping grasp holds in all six directions within 2 cm, does not go 1 mm into the
+/// box, and has contacts whose normals nearly cancel (low E_fc).
+#[test]
+fn an_enveloping_grasp_of_a_box_passes() {
+    let hand = SynthHand::shadow_hand().unwrap();
+    let validator = Validator::new(&hand, ValidateParams::default()).unwrap();
+    let (object, prepared) = box_against_the_palm();
+    let grasp = enveloping(&validator, &object);
+    let verdict = validator.validate(&object, &prepared.pieces, &grasp).unwrap();
+    assert!(verdict.passed, "{verdict:?}");
+    assert!(verdict.penetration <= 0.001);
+    let (fc, dis) = best_force_closure(&hand, &object, &grasp);
+    // Four parallel normals would give 16; an initial grasp's typically several.
+    assert!(fc < 0.5 && dis < 0.008, "E_fc {fc}, E_dis {dis}");
+}
+
+/// The same grasp pushed 5 mm into the box fails on penetration; the hand opened flat next to
+/// the box touches nothing and lets it fall in every direction but the one into the palm.
+#[test]
+fn a_penetrating_grasp_and_an_open_hand_fail() {
+    let hand = SynthHand::shadow_hand().unwrap();
+    let validator = Validator::new(&hand, ValidateParams::default()).unwrap();
+    let (object, prepared) = box_against_the_palm();
+    let mut deep = enveloping(&validator, &object);
+    deep.translation.y -= 0.005;
+    let verdict = validator.validate(&object, &prepared.pieces, &deep).unwrap();
+    assert!(!verdict.passed && verdict.penetration > 0.003, "{verdict:?}");
+
+    let open = HandState {
+        translation: Vector3::zeros(),
+        rotation: UnitQuaternion::identity(),
+        joints: vec![0.0; hand.model().dof()],
+    };
+    assert_eq!(
+        validator.squeeze_targets(&object, &open).unwrap(),
+        open.joints,
+        "nothing touches, nothing closes"
+    );
+    let verdict = validator.validate(&object, &prepared.pieces, &open).unwrap();
+    assert!(!verdict.passed, "{verdict:?}");
+    let fell = verdict.held.iter().filter(|&&h| !h).count();
+    assert!(fell >= 5, "{verdict:?}");
+}
+
+#[test]
+fn defaults_are_documented() {
+    let p = ValidateParams::default();
+    assert_eq!((p.squeeze, p.contact_distance, p.duration), (0.2, 0.005, 1.0));
+    assert_eq!((p.max_displacement, p.max_penetration), (0.02, 0.001));
+    assert_eq!(p.sim, SimParams { table: false, ..SimParams::default() });
+    assert_eq!(p.steps(), 60);
+    let err = ValidateParams { squeeze: f64::NAN, ..p }.validate().unwrap_err().to_string();
+    assert!(err.contains("validate.squeeze"), "{err}");
+}

@@ -317,7 +317,9 @@ fn collect(
             })?;
             final_values.extend(ended.iter().map(|&i| t * n + i).zip(v));
         }
-        c.episodes.extend(env.drain_episodes().into_iter().map(|e| EpisodeSummary {
+        // The run's success and returns are the task's: episodes that began at the goal grasp
+        // (`EnvParams::start_at_goal`) train the policy but are not reported.
+        c.episodes.extend(env.drain_episodes().into_iter().filter(|e| !e.started_at_goal).map(|e| EpisodeSummary {
             episode_return: e.episode_return,
             terms: e.terms.values(),
             length: e.length,

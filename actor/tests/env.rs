@@ -215,3 +215,48 @@ fn the_scripted_grasp_lifts_boxes_and_cylinders() {
     let lifted = episodes.iter().filter(|e| e.success).count();
     assert!(lifted >= 3, "the scripted grasp lifts most boxes and cylinders to the target: {episodes:#?}");
 }
+
+#[test]
+fn an_episode_started_at_the_goal_begins_in_the_grasp_and_says_so() {
+    let pool = pool(&["box"], 0.08, 1);
+    let hand = hand();
+    let params = EnvParams { episode_steps: 5, start_at_goal: 1.0, ..EnvParams::default() };
+    let mut env = VecEnv::new(1, Arc::clone(&hand), Arc::clone(&pool), params).unwrap();
+    let obs = env.observations().to_vec();
+    let read = |f: ObsField| &obs[hand.layout.range(f)];
+    let (joints, goal) = (read(ObsField::JointPos), read(ObsField::GoalJoints));
+    let off = joints.iter().zip(goal).map(|(q, g)| (q - g).abs()).fold(0.0f32, f32::max);
+    assert!(off < 1e-4, "the joints start at the goal's (max difference {off})");
+    let hold: Vec<f32> = read(ObsField::PrevAction).to_vec();
+    for _ in 0..5 {
+        env.step(&hold).unwrap();
+    }
+    let e = env.drain_episodes();
+    assert!(e.len() == 1 && e[0].started_at_goal, "{e:?}");
+
+    // The default starts above the object, and says so too.
+    let mut env = VecEnv::new(1, Arc::clone(&hand), pool, EnvParams { episode_steps: 5, ..EnvParams::default() }).unwrap();
+    for _ in 0..5 {
+        env.step(&vec![0.0; hand.action_len()]).unwrap();
+    }
+    assert!(!env.drain_episodes()[0].started_at_goal);
+}
+
+#[test]
+fn smoothing_applies_a_blend_of_the_new_action_and_the_last_applied_one() {
+    let pool = pool(&["box"], 0.08, 1);
+    let hand = hand();
+    let params = EnvParams { action_smoothing: 0.25, ..EnvParams::default() };
+    let mut env = VecEnv::new(1, Arc::clone(&hand), pool, params).unwrap();
+    let first = env.observations()[hand.layout.range(ObsField::PrevAction)].to_vec();
+    let action = vec![1.0; hand.action_len()];
+    env.step(&action).unwrap();
+    let applied = env.observations()[hand.layout.range(ObsField::PrevAction)].to_vec();
+    for (k, (a, h)) in applied.iter().zip(&first).enumerate() {
+        assert!((a - (0.25 + 0.75 * h)).abs() < 1e-6, "actuator {k}: applied {a}, held {h}");
+    }
+    // The first step's "previous action" holds the fingers at their start angles (zero).
+    let mut targets = vec![0.0; hand.actuation.finger_count()];
+    hand.finger_targets(&first[6..], &mut targets);
+    assert!(targets.iter().all(|t| t.abs() < 1e-5), "{targets:?}");
+}

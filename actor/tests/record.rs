@@ -9,8 +9,8 @@ use std::sync::Arc;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unidex_actor::env::{EnvParams, HandSetup, ObjectPool, VecEnv};
-use unidex_actor::record::{EnvRecorder, env_setup, resimulate};
-use unidex_common::env::ObsConfig;
+use unidex_actor::record::{EnvRecorder, env_setup, goal_at, resimulate};
+use unidex_common::env::{ObsConfig, ObsField};
 use unidex_common::objects::{DecompositionCache, ObjectParams, bundled_set};
 use unidex_common::record::{RecordError, Recorder, Recording, StepRecord, Topic};
 
@@ -162,4 +162,50 @@ fn every_json_channel_decodes_with_its_schema() {
     let bad = serde_json::json!({"transforms": [{"timestamp": {"sec": 0, "nsec": 0},
         "parent_frame_id": "world", "child_frame_id": "x", "translation": {"x": 0, "y": 0, "z": 0}}]});
     assert!(!validators[Topic::Transforms.name()].1.is_valid(&bad));
+}
+
+#[test]
+fn a_recorded_hand_state_becomes_every_episodes_goal() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("r.mcap");
+    record(&path, 1);
+    let rec = Recording::open(&path).unwrap();
+    let goal = goal_at(&rec, 1, 9).unwrap();
+
+    // The hand as recorded at that step, in the object's frame then.
+    let step = rec
+        .decode_all::<StepRecord>(Topic::Step)
+        .unwrap()
+        .into_iter()
+        .find(|s| (s.env, s.episode, s.step) == (1, 0, 9))
+        .unwrap();
+    assert_eq!(goal.joints, step.state.joints);
+    let [ox, oy, oz] = step.state.object.translation;
+    let [rx, ry, rz] = step.state.root.translation;
+    let distance = ((rx - ox).powi(2) + (ry - oy).powi(2) + (rz - oz).powi(2)).sqrt();
+    assert!((goal.root_in_object.translation.vector.norm() - distance).abs() < 1e-5);
+    assert!(goal_at(&rec, 9, 1).unwrap_err().to_string().contains("no episode 9"));
+    assert!(goal_at(&rec, 0, 999).unwrap_err().to_string().contains("no step 999"));
+
+    // Every episode of an environment given it as its fixed goal observes those joints.
+    let hand = Arc::new(HandSetup::shadow_hand(&ObsConfig::default()).unwrap());
+    let manifest = bundled_set();
+    let mut entries = ObjectPool::select(&manifest, None, &["box".to_owned()], &[0.08]);
+    entries.truncate(1);
+    let pool = Arc::new(
+        ObjectPool::prepare(&entries, &ObjectParams::default(), &DecompositionCache::user_default(), &|| {})
+            .unwrap(),
+    );
+    let params = EnvParams { episode_steps: 3, goal: Some(goal.clone()), ..EnvParams::default() };
+    let mut env = VecEnv::new(1, Arc::clone(&hand), Arc::clone(&pool), params.clone()).unwrap();
+    let goal_joints = hand.layout.range(ObsField::GoalJoints);
+    for _ in 0..2 {
+        assert_eq!(&env.observations()[goal_joints.clone()], goal.joints.as_slice());
+        for _ in 0..3 {
+            env.step(&vec![0.0; hand.action_len()]).unwrap();
+        }
+    }
+    let short = unidex_common::env::Goal { joints: vec![0.0; 3], ..goal };
+    let err = VecEnv::new(1, hand, pool, EnvParams { goal: Some(short), ..params }).err().unwrap();
+    assert!(err.to_string().contains("the goal has 3 joint angles"), "{err}");
 }

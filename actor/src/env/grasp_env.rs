@@ -42,6 +42,8 @@ pub struct EpisodeStats {
     pub final_distance: f32,
     /// The episode was cut short because the physics went non-finite.
     pub sim_failure: bool,
+    /// The episode began with the hand at its goal grasp (`EnvParams::start_at_goal`).
+    pub started_at_goal: bool,
 }
 
 /// Where an episode began: with the environment's parameters, pool and goal, this and the
@@ -190,8 +192,17 @@ impl GraspEnv {
         world.state(&mut self.state);
         let settled = self.state.object;
         let start = Point3::from(settled.translation.vector);
-        let goal = match &self.goal_override {
-            Some(goal) => goal.clone(),
+        let goal = match self.goal_override.as_ref().or(self.params.goal.as_ref()) {
+            Some(goal) => {
+                if goal.joints.len() != self.hand.model.dof() {
+                    return Err(EnvError::Params(format!(
+                        "the goal has {} joint angles; the hand has {} joints",
+                        goal.joints.len(),
+                        self.hand.model.dof()
+                    )));
+                }
+                goal.clone()
+            }
             None => {
                 let world_vertices: Vec<Point3<f32>> =
                     object.mesh.vertices.iter().map(|v| settled * v).collect();
@@ -213,13 +224,16 @@ impl GraspEnv {
                 Goal { root_in_object: settled.inverse() * root, joints }
             }
         };
-        // The hand starts straight above its goal, its joints at zero.
+        // The hand starts straight above its goal, its joints at zero; or at the goal itself.
         let goal_root = settled * goal.root_in_object;
-        let start_root = Isometry3::from_parts(
-            (goal_root.translation.vector + Vector3::new(0.0, 0.0, self.params.hand_clearance)).into(),
-            goal_root.rotation,
-        );
-        world.place(&settled, &start_root, &zeros).map_err(sim_error)?;
+        let at_goal = self.params.start_at_goal > 0.0 && self.rng.random_bool(f64::from(self.params.start_at_goal));
+        let (start_root, start_joints) = if at_goal {
+            (goal_root, goal.joints.as_slice())
+        } else {
+            let above = goal_root.translation.vector + Vector3::new(0.0, 0.0, self.params.hand_clearance);
+            (Isometry3::from_parts(above.into(), goal_root.rotation), zeros.as_slice())
+        };
+        world.place(&settled, &start_root, start_joints).map_err(sim_error)?;
         world.state(&mut self.state);
         self.world = Some(world);
         self.hand.link_poses(&goal.root_in_object, &goal.joints, &mut self.scratch.poses);
@@ -229,6 +243,10 @@ impl GraspEnv {
         } else {
             YawFrame::identity()
         };
+        // The previous action of the first step is the one that holds the hand as placed (root
+        // still, fingers at their start angles): what smoothing blends the first action with.
+        let mut hold = vec![0.0; self.hand.action_len()];
+        self.hand.finger_actions(start_joints, &mut hold[6..]);
         let origin =
             EpisodeOrigin { stream: self.stream, rng_word_pos, episode: self.resets, object_index: index };
         self.resets += 1;
@@ -240,8 +258,8 @@ impl GraspEnv {
             goal: Some(goal),
             goal_links,
             yaw,
-            stats: EpisodeStats::default(),
-            prev_action: vec![0.0; self.hand.action_len()],
+            stats: EpisodeStats { started_at_goal: at_goal, ..EpisodeStats::default() },
+            prev_action: hold,
             prev_tips: Vec::new(),
             tip_vel: Vec::new(),
         };
@@ -259,8 +277,9 @@ impl GraspEnv {
         }
         let Some(world) = self.world.as_mut() else { return Err(EnvError::NotReset) };
         let yaw = self.episode.yaw;
-        for (dst, &a) in self.scratch.action.iter_mut().zip(action) {
-            *dst = if !a.is_finite() {
+        let alpha = self.params.action_smoothing;
+        for ((dst, &a), &prev) in self.scratch.action.iter_mut().zip(action).zip(&self.episode.prev_action) {
+            let a = if !a.is_finite() {
                 self.counters.non_finite_actions += 1;
                 0.0
             } else if a.abs() > 1.0 {
@@ -269,6 +288,7 @@ impl GraspEnv {
             } else {
                 a
             };
+            *dst = if alpha < 1.0 { alpha * a + (1.0 - alpha) * prev } else { a };
         }
         let a = &self.scratch.action;
         let t = yaw.to_world(&Vector3::new(a[0], a[1], a[2]));

@@ -1,7 +1,7 @@
 //! [`EnvParams`]: every number of the grasping task, in one `Default + serde` value.
 
 use serde::{Deserialize, Serialize};
-use unidex_common::env::{ObsConfig, RewardParams};
+use unidex_common::env::{Goal, ObsConfig, RewardParams};
 
 use super::EnvError;
 use crate::sim::{SimParams, TopDownSqueeze};
@@ -37,6 +37,22 @@ pub struct EnvParams {
     pub min_root_height: f32,
     /// The hand starts this far straight above its goal pose. Default 0.1.
     pub hand_clearance: f32,
+    /// The probability that an episode starts with the hand already at its goal grasp (root
+    /// and joints) instead of above it with the joints at zero: reference-state
+    /// initialisation, so that a policy meets lifting before it can reach a grasp. Episodes
+    /// starting so are flagged in their statistics. Default 0.
+    pub start_at_goal: f32,
+    /// Weight α of the newest action in the applied one: each step applies
+    /// α·action + (1 − α)·(the previous applied action), per actuator. Exploration noise is
+    /// white; the paper's root is force-driven and its inertia filters such noise, while ours
+    /// follows position increments and passes every jolt to the grip. α = 1 (the default)
+    /// applies actions as given. The observation's previous action is the applied one.
+    pub action_smoothing: f32,
+    /// One goal grasp for every episode (the hand root in the object's frame and the joint
+    /// angles), e.g. one `unidex replay --goal-at` took from a recorded grasp; `null` (the
+    /// default) builds [`EnvParams::default_goal`] per episode. A goal given to the
+    /// environment itself (a proposer's) wins over both.
+    pub goal: Option<Goal>,
     /// The default goal when none is given.
     pub default_goal: DefaultGoal,
     /// Canonicalise observations about z so the object–goal yaw is zero (§B.2). Default true.
@@ -59,6 +75,9 @@ impl Default for EnvParams {
             settle_max_steps: 600,
             min_root_height: 0.015,
             hand_clearance: 0.1,
+            start_at_goal: 0.0,
+            action_smoothing: 1.0,
+            goal: None,
             default_goal: DefaultGoal::default(),
             canonicalize: true,
             seed: 0,
@@ -77,6 +96,15 @@ impl EnvParams {
                     "drop_rotation {q:?} is not a rotation (its norm is {norm})"
                 )));
             }
+        }
+        if !(0.0..=1.0).contains(&self.start_at_goal) {
+            return Err(EnvError::Params(format!("start_at_goal {} is not a probability", self.start_at_goal)));
+        }
+        if !(self.action_smoothing > 0.0 && self.action_smoothing <= 1.0) {
+            return Err(EnvError::Params(format!(
+                "action_smoothing {} is outside (0, 1]",
+                self.action_smoothing
+            )));
         }
         Ok(())
     }
@@ -121,6 +149,7 @@ mod tests {
         assert_eq!(p.seed, 0);
         assert_eq!((p.default_goal.reach_to_far_edge, p.default_goal.min_reach), (0.14, 0.06));
         assert_eq!(p.drop_rotation, None);
+        assert_eq!(p.action_smoothing, 1.0);
         p.validate().unwrap();
     }
 
@@ -128,5 +157,13 @@ mod tests {
     fn a_zero_drop_rotation_is_refused_by_name() {
         let p = EnvParams { drop_rotation: Some([0.0; 4]), ..EnvParams::default() };
         assert!(p.validate().unwrap_err().to_string().contains("drop_rotation"));
+    }
+
+    #[test]
+    fn action_smoothing_outside_its_range_is_refused_by_name() {
+        for alpha in [0.0, 1.5, f32::NAN] {
+            let p = EnvParams { action_smoothing: alpha, ..EnvParams::default() };
+            assert!(p.validate().unwrap_err().to_string().contains("action_smoothing"), "{alpha}");
+        }
     }
 }

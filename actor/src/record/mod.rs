@@ -4,9 +4,13 @@
 //! |---|---|
 //! | `recorder.rs` | [`EnvRecorder`]: a [`VecEnv`](crate::env::VecEnv)'s steps into an MCAP recording |
 //! | `resimulate.rs` | [`resimulate`]: each recorded episode re-run from its origin and actions, compared bit for bit |
+//! | `goal.rs` | [`goal_at`]: the hand as recorded at one step, taken as a goal grasp |
 
+mod goal;
 mod recorder;
 mod resimulate;
+
+pub use goal::goal_at;
 
 pub use recorder::EnvRecorder;
 pub use resimulate::{Mismatch, ResimError, Resimulation, env_setup, resimulate};
@@ -19,6 +23,16 @@ use crate::sim::SimState;
 fn pose(iso: &nalgebra::Isometry3<f32>) -> Pose {
     let q = iso.rotation.quaternion();
     Pose { translation: iso.translation.vector.into(), rotation: [q.w, q.i, q.j, q.k] }
+}
+
+/// The inverse of [`pose`].
+fn isometry(p: &Pose) -> nalgebra::Isometry3<f32> {
+    use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+    let [w, x, y, z] = p.rotation;
+    nalgebra::Isometry3::from_parts(
+        Translation3::from(p.translation),
+        UnitQuaternion::new_unchecked(Quaternion::new(w, x, y, z)),
+    )
 }
 
 /// A simulator state as recorded.

@@ -9,14 +9,13 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde::Serialize;
 use serde_json::Value;
 use unidex_common::env::Goal;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, bundled_set};
-use unidex_common::record::{EnvSetup, EpisodeStart, Pose, RecordError, Recording, StepRecord, Topic};
+use unidex_common::record::{EnvSetup, EpisodeStart, RecordError, Recording, StepRecord, Topic};
 
-use super::{state_record, terms_record};
+use super::{isometry, state_record, terms_record};
 use crate::env::{EnvError, EnvParams, EpisodeOrigin, GraspEnv, HandSetup, ObjectPool};
 
 /// What re-simulation found.
@@ -240,10 +239,3 @@ fn difference(a: &Value, b: &Value, path: &str) -> Option<(String, String, Strin
     }
 }
 
-fn isometry(p: &Pose) -> Isometry3<f32> {
-    let [w, x, y, z] = p.rotation;
-    Isometry3::from_parts(
-        Translation3::from(p.translation),
-        UnitQuaternion::new_unchecked(Quaternion::new(w, x, y, z)),
-    )
-}

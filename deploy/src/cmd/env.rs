@@ -13,6 +13,7 @@ use serde_json::json;
 use unidex_actor::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
 use unidex_actor::record::{EnvRecorder, env_setup};
 use unidex_common::env::RewardTerms;
+use unidex_learner::params::normal;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
 
 /// `unidex env ...`
@@ -46,6 +47,11 @@ pub enum EnvCommand {
         /// Environments stepped in parallel.
         #[arg(long, default_value_t = 2)]
         envs: usize,
+        /// Gaussian noise of this standard deviation added to every action before the
+        /// environment clips it to [−1, 1]: how much of a learner's exploration noise the
+        /// policy's grasp survives.
+        #[arg(long, default_value_t = 0.0)]
+        action_noise: f32,
         #[command(flatten)]
         objects: EnvArgs,
         /// Record every step into this MCAP file (see `unidex replay`).
@@ -157,8 +163,8 @@ pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     pool.install(|| match cmd {
         EnvCommand::Bench { envs, steps, objects, .. } => bench(envs, steps, &objects),
-        EnvCommand::Rollout { policy, episodes, envs, objects, record, json } => {
-            rollout(policy, episodes, envs, &objects, record.as_deref(), json)
+        EnvCommand::Rollout { policy, episodes, envs, action_noise, objects, record, json } => {
+            rollout(policy, episodes, envs, action_noise, &objects, record.as_deref(), json)
         }
     })
 }
@@ -222,6 +228,7 @@ fn rollout(
     policy: PolicyKind,
     episodes: usize,
     envs: usize,
+    action_noise: f32,
     objects: &EnvArgs,
     record: Option<&std::path::Path>,
     json_out: bool,
@@ -256,6 +263,9 @@ fn rollout(
                     scripted.act(i, step, &env.observations()[i * o_len..(i + 1) * o_len], &hand, row);
                 }
             }
+            if action_noise > 0.0 {
+                row.iter_mut().for_each(|a| *a += action_noise * normal(&mut rng) as f32);
+            }
         }
         env.step(&actions)?;
         if let Some(r) = recorder.as_mut() {
@@ -283,6 +293,7 @@ fn rollout(
     let counters = env.counters();
     let summary = json!({
         "policy": format!("{policy:?}").to_lowercase(),
+        "action_noise": action_noise,
         "episodes": done.len(),
         "success_rate": mean(&|e| f32::from(u8::from(e.success))),
         "mean_return": mean(&|e| e.episode_return),

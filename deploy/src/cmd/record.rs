@@ -63,6 +63,14 @@ pub fn record(run: &str, net: &NetArgs, out: &Path, count: Option<u64>) -> anyho
     Ok(())
 }
 
+/// `unidex replay --goal-at STEP`: the recorded hand at that step as a goal, JSON on stdout.
+pub fn print_goal(file: &Path, episode: usize, step: u32) -> anyhow::Result<()> {
+    let rec = Recording::open(file)?;
+    let goal = unidex_actor::record::goal_at(&rec, episode, step)?;
+    println!("{}", serde_json::to_string_pretty(&goal)?);
+    Ok(())
+}
+
 /// `unidex replay`: exit code 0, 1 on an error (refused file), 3 when re-simulation differs
 /// (2 is clap's usage error).
 pub fn replay(

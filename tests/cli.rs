@@ -235,3 +235,45 @@ fn train_runs_learner_and_actor_in_one_process() {
         }
     }
 }
+
+#[test]
+fn plot_draws_the_learning_curve_and_names_a_bad_line() {
+    use unidex_common::msg::Metrics;
+    let dir = tempfile::tempdir().unwrap();
+    // Four updates as `unidex train --json` prints them; episodes end in every other one.
+    let lines: Vec<String> = (1..=4u64)
+        .map(|i| {
+            let mut m = Metrics::new("t");
+            (m.wall_s, m.version, m.updates, m.env_steps) = (30.0 * i as f64, i, i, 2048 * i);
+            m.success_rate = (i % 2 == 0).then_some(0.2 * i as f64);
+            m.episode_return = m.success_rate.map(|s| -100.0 + 50.0 * s);
+            for (term, v) in [("goal", -0.7), ("reach", -0.4), ("lift", 0.01), ("move", -0.6)] {
+                m.reward_terms.insert(term.into(), v + 0.01 * i as f64);
+            }
+            m.entropy = 28.0 - 0.1 * i as f64;
+            String::from_utf8(m.encode()).unwrap()
+        })
+        .collect();
+    // A run still writing the file: its last line is cut short, and skipped.
+    let metrics = dir.path().join("metrics.jsonl");
+    std::fs::write(&metrics, format!("{}\n{}", lines.join("\n"), &lines[0][..40])).unwrap();
+    let png = dir.path().join("curve.png");
+    let out =
+        unidex(&["plot", metrics.to_str().unwrap(), "--out", png.to_str().unwrap(), "--title", "smoke"]);
+    assert!(out.status.success(), "plot failed: {}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "a PNG signature");
+    // IHDR, the first chunk, holds the width and height: `cmd::plot::{WIDTH, HEIGHT}`.
+    let size = |at: usize| u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap());
+    assert_eq!((&bytes[12..16], size(16), size(20)), (&b"IHDR"[..], 1400, 1600));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left.len(), 2, "no temporary file left beside the PNG: {left:?}");
+
+    // A malformed line in the middle: exit 1, the file and the line named, no PNG written.
+    let bad = dir.path().join("bad.jsonl");
+    std::fs::write(&bad, format!("{}\n{{\"schema\": \"unidex.metr\n{}\n", lines[0], lines[1])).unwrap();
+    let png = dir.path().join("bad.png");
+    let said = failure(&["plot", bad.to_str().unwrap(), "--out", png.to_str().unwrap()]);
+    assert!(said.contains("bad.jsonl") && said.contains("line 2"), "{said}");
+    assert!(!png.exists(), "nothing written for a refused file");
+}

@@ -302,3 +302,44 @@ fn the_shipped_router_config_is_valid_zenoh_configuration() {
     let config = zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     assert_eq!(config.get_json("mode").unwrap(), "\"router\"");
 }
+
+#[test]
+fn learner_and_actor_carry_on_when_their_router_goes_away_and_comes_back() {
+    let run = format!("rt{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = tempfile::tempdir().unwrap();
+    let router = || spawn(&["router", "--listen", &endpoint], Read::Nothing);
+    let client = ["--mode", "client", "--connect", &endpoint];
+    let r1 = router();
+    let ckpt = dir.path().to_str().unwrap();
+    let mut args = vec!["learner", "--run", &run, "--preset", "smoke", "--checkpoint-dir", ckpt];
+    args.extend(client);
+    let _learner = spawn(&args, Read::Nothing);
+    let mut args = vec!["actor", "--run", &run, "--id", "a1", "--envs", "4", "--threads", "1"];
+    args.extend(["--category", "box", "--scale", "0.10", "--max-objects", "1"]);
+    args.extend(client);
+    let _actor = spawn(&args, Read::Nothing);
+    let mut args = vec!["metrics", "--run", &run, "--json"];
+    args.extend(client);
+    let mut m = spawn(&args, Read::Stdout);
+    let out = lines(m.0.stdout.take().unwrap());
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for v in out.iter().filter_map(|line| serde_json::from_str::<Value>(&line).ok()) {
+            let _ = tx.send(v);
+        }
+    });
+    let before = wait_for(&rx, 240, "updates through the router", |m| {
+        m["actors"] == 1 && m["updates"].as_u64() >= Some(3)
+    });
+
+    // The router dies (no goodbye) and a new one takes its address a few seconds later.
+    drop(r1);
+    std::thread::sleep(Duration::from_secs(3));
+    let _r2 = router();
+    let v = before["updates"].as_u64().unwrap();
+    let after = wait_for(&rx, 120, "updates after the router came back", |m| {
+        m["actors"] == 1 && m["updates"].as_u64() > Some(v + 3)
+    });
+    assert!(after["env_steps"].as_u64() > before["env_steps"].as_u64(), "{after}");
+}

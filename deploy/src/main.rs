@@ -88,6 +88,16 @@ enum Command {
         #[command(flatten)]
         objects: cmd::env::EnvArgs,
     },
+    /// A zenoh router (what `zenohd` with `deploy/zenohd.json5` is) until SIGINT/SIGTERM:
+    /// actors, learners and `unidex metrics` started with `--mode client --connect` to it
+    /// reach each other through it, and reconnect when it comes back after going away.
+    Router {
+        #[command(flatten)]
+        net: cmd::roles::NetArgs,
+    },
+    /// Grasp dataset synthesis (§A): settle each object, optimise grasps, validate them in the
+    /// simulator, write one .safetensors file per object and a manifest.json (resumable).
+    Synth(cmd::synth::SynthArgs),
     /// Record everything a run publishes — rollout chunks, each weights version, metrics —
     /// into an MCAP file, until SIGINT/SIGTERM (the file is then finished properly).
     Record {
@@ -118,6 +128,11 @@ enum Command {
         /// Write one CSV trajectory per episode into this directory.
         #[arg(long)]
         export: Option<std::path::PathBuf>,
+        /// Print the hand at this step of the episode (`--episode`, default 0) as a goal grasp
+        /// (JSON: the root in the object's frame, the joints) for an environment parameters
+        /// file's `goal`, and nothing else.
+        #[arg(long, value_name = "STEP")]
+        goal_at: Option<u32>,
         /// Print one JSON document instead of a summary.
         #[arg(long)]
         json: bool,
@@ -142,6 +157,19 @@ enum Command {
         #[arg(long)]
         timeout: Option<f64>,
     },
+    /// Draw a run's learning curve into a PNG: success rate, episode return, the per-step
+    /// reward terms and policy entropy against wall-clock minutes (env steps along the top).
+    Plot {
+        /// The run's metrics: the JSON lines `unidex train --json` or `unidex metrics --json`
+        /// prints. An unfinished last line (a run still writing) is skipped.
+        metrics: std::path::PathBuf,
+        /// The PNG file to write (replaced whole, never left half-written).
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// The figure's title [default: the metrics file's name].
+        #[arg(long)]
+        title: Option<String>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -161,12 +189,18 @@ fn main() -> ExitCode {
             cmd::roles::actor(&run, id, envs, max_chunks, record, &net, &objects)
         }
         Command::Record { run, net, out, count } => cmd::record::record(&run, &net, &out, count),
-        Command::Replay { file, resimulate, episode, export, json } => {
+        Command::Replay { file, goal_at: Some(step), episode, .. } => {
+            cmd::record::print_goal(&file, episode.unwrap_or(0), step)
+        }
+        Command::Replay { file, resimulate, episode, export, json, goal_at: None } => {
             return cmd::record::replay(&file, resimulate, episode, export.as_deref(), json);
         }
+        Command::Router { net } => cmd::roles::router(&net),
+        Command::Synth(args) => cmd::synth::run(&args),
         Command::Metrics { run, net, json, csv, count, timeout } => {
             cmd::metrics::run(&run, &net, json, csv.as_ref(), count, timeout)
         }
+        Command::Plot { metrics, out, title } => cmd::plot::run(&metrics, &out, title.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

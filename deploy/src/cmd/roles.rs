@@ -32,7 +32,8 @@ pub struct NetArgs {
     /// zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447`; repeat for several.
     #[arg(long)]
     listen: Vec<String>,
-    /// zenoh mode: `peer` (talk to anyone reached) or `client` (through routers only).
+    /// zenoh mode: `peer` (talk to anyone reached) or `client` (through routers only;
+    /// reconnects when a router comes back). `unidex router` is always `router`.
     #[arg(long, default_value = "peer")]
     mode: String,
     /// A zenoh configuration file (JSON5), applied before the flags above.
@@ -158,6 +159,21 @@ pub(crate) fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
         .context("installing the signal handler")?;
     Ok(stop)
+}
+
+/// `unidex router`: a zenoh router in this process — what `zenohd` with
+/// `deploy/zenohd.json5` is, for machines without it — until SIGINT/SIGTERM.
+pub fn router(net: &NetArgs) -> anyhow::Result<()> {
+    let stop = stop_on_signal()?;
+    let net = NetArgs { mode: "router".into(), ..net.clone() };
+    let session = net.open()?;
+    tracing::info!(listen = ?net.listen, connect = ?net.connect, "router up");
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    session.close().wait().map_err(|e| anyhow!(e))?;
+    tracing::info!("router stopped");
+    Ok(())
 }
 
 /// `unidex learner`.

@@ -1,0 +1,393 @@
+//! `unidex synth`: grasp dataset synthesis (§A) into a directory of `.safetensors` files, one
+//! per object instance, with a `manifest.json` (format in `unidex_proposer::dataset`).
+//!
+//! Per object: settle → initialise N grasps → anneal → validate → write. Resumable: a rerun
+//! into the same directory skips the objects whose files are complete.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use serde_json::{Value, json};
+use unidex_actor::env::ObjectPool;
+use unidex_common::objects::{DecompositionCache, Manifest, ManifestEntry, ObjectParams, Split, bundled_set};
+use unidex_proposer::dataset::ObjectGrasps;
+use unidex_proposer::{
+    ObjectOutcome, ProposerError, SynthHand, SynthObserver, SynthParams, SynthProgress, Synthesizer,
+    synthesize_into,
+};
+
+/// `unidex synth ...`: which objects, how many grasps, where to.
+#[derive(Args, Clone, Debug)]
+pub struct SynthArgs {
+    /// The object set: `bundled` (the procedural set) or a manifest file.
+    #[arg(long, default_value = "bundled")]
+    objects: String,
+    /// Only these categories (comma-separated), e.g. `box,cylinder`.
+    #[arg(long, value_delimiter = ',')]
+    category: Vec<String>,
+    /// Only the first K instances of each category (manifest order).
+    #[arg(long)]
+    instances: Option<usize>,
+    /// Only these scales (bounding-sphere radius, m), e.g. `0.08,0.10`.
+    #[arg(long, value_delimiter = ',')]
+    scale: Vec<f32>,
+    /// Only this split: train, unseen_object or unseen_category.
+    #[arg(long)]
+    split: Option<Split>,
+    /// Grasps synthesised per object.
+    #[arg(long)]
+    per_object: usize,
+    /// Optimiser steps per grasp [default: the parameters' `anneal.steps`, 6000].
+    #[arg(long)]
+    steps: Option<usize>,
+    /// The dataset directory (created if needed; a rerun resumes it).
+    #[arg(long)]
+    out: PathBuf,
+    /// Run seed: each object's grasps are drawn from it and the object's id.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// A synthesis parameters file (JSON, any subset of the fields of `SynthParams`).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Print the summary as one JSON document on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `unidex synth`.
+pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.per_object > 0, "--per-object must be at least 1");
+    let threads = args.threads.unwrap_or_else(num_cores).max(1);
+    let pool =
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
+    let summary = pool.install(|| synth(args, threads))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&summary);
+    }
+    Ok(())
+}
+
+/// The run itself, on the current rayon pool of `threads` threads; returns the summary.
+fn synth(args: &SynthArgs, threads: usize) -> anyhow::Result<Value> {
+    let mut params: SynthParams = match &args.params {
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("{}: not valid synthesis parameters", path.display()))?
+        }
+        None => SynthParams::default(),
+    };
+    if let Some(steps) = args.steps {
+        params.anneal.steps = steps;
+    }
+    tracing::info!(config = %serde_json::to_string(&params)?, "synthesis parameters");
+    let manifest = match args.objects.as_str() {
+        "bundled" => bundled_set(),
+        path => Manifest::load(path)?,
+    };
+    let entries = select(&manifest, args);
+    anyhow::ensure!(
+        !entries.is_empty(),
+        "no object matches the selection (--objects, --category, --instances, --scale, --split)"
+    );
+    let synthesizer = Synthesizer::new(SynthHand::shadow_hand()?, params)?;
+
+    let bars = Bars::new(entries.len(), args.per_object, synthesizer.params().anneal.steps);
+    let start = Instant::now();
+    let outcomes = synthesize_into(
+        &synthesizer,
+        &args.out,
+        &entries,
+        args.per_object,
+        args.seed,
+        (&ObjectParams::default(), &DecompositionCache::user_default()),
+        &bars,
+    )?;
+    bars.finish();
+    Ok(summary(&outcomes, &args.out, start.elapsed().as_secs_f64(), threads))
+}
+
+/// The manifest entries the arguments select, in manifest order.
+fn select<'m>(manifest: &'m Manifest, args: &SynthArgs) -> Vec<&'m ManifestEntry> {
+    let mut entries = ObjectPool::select(manifest, args.split, &args.category, &args.scale);
+    if let Some(k) = args.instances {
+        // The first K distinct objects of each category; all their scales stay.
+        let mut kept: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
+        let mut keep = HashSet::new();
+        for e in &entries {
+            let objects = kept.entry(e.category.as_str()).or_default();
+            if !objects.contains(&e.object.as_str()) && objects.len() < k {
+                objects.push(e.object.as_str());
+            }
+            if objects.contains(&e.object.as_str()) {
+                keep.insert(e.id.as_str());
+            }
+        }
+        entries.retain(|e| keep.contains(e.id.as_str()));
+    }
+    entries
+}
+
+/// Two progress bars: objects, and the current object's annealing steps then validations.
+struct Bars {
+    _multi: MultiProgress,
+    objects: ProgressBar,
+    object: ProgressBar,
+    steps: u64,
+    grasps: u64,
+}
+
+impl Bars {
+    fn new(objects: usize, grasps: usize, steps: usize) -> Self {
+        let multi = MultiProgress::new();
+        let style = |template: &str| {
+            ProgressStyle::with_template(template).expect("a valid template").progress_chars("=> ")
+        };
+        let bar = multi.add(ProgressBar::new(objects as u64));
+        bar.set_style(style("objects [{bar:30}] {pos}/{len} eta {eta} {msg}"));
+        let object = multi.add(ProgressBar::new(steps as u64));
+        object.set_style(style("{prefix:>9} [{bar:30}] {pos}/{len} {per_sec} {msg}"));
+        Self { _multi: multi, objects: bar, object, steps: steps as u64, grasps: grasps as u64 }
+    }
+
+    fn finish(&self) {
+        self.object.finish_and_clear();
+        self.objects.finish_and_clear();
+    }
+}
+
+impl SynthObserver for Bars {
+    fn object_started(&self, id: &str, _index: usize, _of: usize) {
+        self.objects.set_message(id.to_owned());
+        self.object.set_prefix("anneal");
+        self.object.set_length(self.steps);
+        self.object.set_position(0);
+    }
+
+    fn progress(&self, _id: &str, progress: SynthProgress) {
+        match progress {
+            SynthProgress::Annealed { steps, .. } => self.object.set_position(steps as u64),
+            SynthProgress::Validated { grasps, .. } => {
+                if self.object.prefix() != "validate" {
+                    self.object.set_prefix("validate");
+                    self.object.set_length(self.grasps);
+                }
+                self.object.set_position(grasps as u64);
+            }
+        }
+    }
+
+    fn unreadable(&self, id: &str, error: &ProposerError) {
+        tracing::warn!(object = id, error = %error, "an existing file does not read back; synthesising it again");
+    }
+
+    fn object_finished(&self, id: &str, grasps: &ObjectGrasps, skipped: bool) {
+        let valid = grasps.valid_count();
+        tracing::debug!(object = id, skipped, valid, grasps = grasps.grasps.len(), "object done");
+        self.objects.inc(1);
+    }
+}
+
+/// The run's summary: counts and valid fractions over every selected object (synthesised now
+/// or found complete), the throughput of this run, per-category valid fractions, the mean of
+/// each final energy term and the Q1 distribution (all grasps, and valid ones).
+fn summary(outcomes: &[ObjectOutcome], out: &Path, seconds: f64, threads: usize) -> Value {
+    let all = || outcomes.iter().flat_map(|o| &o.grasps.grasps);
+    let optimised = all().count();
+    let valid = all().filter(|g| g.valid).count();
+    let fresh: Vec<&ObjectOutcome> = outcomes.iter().filter(|o| !o.skipped).collect();
+    let run_optimised: usize = fresh.iter().map(|o| o.grasps.grasps.len()).sum();
+    let run_valid: usize = fresh.iter().map(|o| o.grasps.valid_count()).sum();
+    let core_hours = seconds * threads as f64 / 3600.0;
+
+    let mut categories: BTreeMap<&str, (usize, usize, usize)> = BTreeMap::new();
+    for o in outcomes {
+        let c = categories.entry(o.grasps.category.as_str()).or_default();
+        c.0 += 1;
+        c.1 += o.grasps.grasps.len();
+        c.2 += o.grasps.valid_count();
+    }
+    let per_category: serde_json::Map<String, Value> = categories
+        .into_iter()
+        .map(|(name, (objects, n, v))| {
+            (
+                name.to_owned(),
+                json!({"objects": objects, "optimised": n, "valid": v, "valid_fraction": fraction(v, n)}),
+            )
+        })
+        .collect();
+    let term_names = ["fc", "dis", "pen", "tpen", "joints", "spen"];
+    let energy_mean: serde_json::Map<String, Value> = term_names
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let sum: f64 = all().map(|g| f64::from(g.energy[k])).sum();
+            ((*name).to_owned(), json!(sum / optimised.max(1) as f64))
+        })
+        .collect();
+    let q1_all: Vec<f32> = all().map(|g| g.q1).collect();
+    let q1_valid: Vec<f32> = all().filter(|g| g.valid).map(|g| g.q1).collect();
+    let penetration_mean = all().map(|g| f64::from(g.penetration)).sum::<f64>() / optimised.max(1) as f64;
+    json!({
+        "out": out.display().to_string(),
+        "objects": outcomes.len(),
+        "objects_synthesised": fresh.len(),
+        "objects_skipped": outcomes.len() - fresh.len(),
+        "optimised": optimised,
+        "valid": valid,
+        "valid_fraction": fraction(valid, optimised),
+        "this_run": {
+            "optimised": run_optimised,
+            "valid": run_valid,
+            "seconds": seconds,
+            "threads": threads,
+            "grasps_per_minute": run_optimised as f64 / (seconds / 60.0).max(1e-9),
+        },
+        "valid_grasps_per_core_hour": run_valid as f64 / core_hours.max(1e-12),
+        "per_category": per_category,
+        "energy_terms_mean": energy_mean,
+        "penetration_mean": penetration_mean,
+        "q1": quantiles(&q1_all),
+        "q1_valid": quantiles(&q1_valid),
+    })
+}
+
+fn fraction(part: usize, whole: usize) -> Value {
+    if whole == 0 { Value::Null } else { json!(part as f64 / whole as f64) }
+}
+
+/// Mean, minimum, quartiles, 10th and 90th percentiles and maximum of the finite `values`
+/// (Q1 is NaN where Qhull failed); null when there are none.
+fn quantiles(values: &[f32]) -> Value {
+    let mut v: Vec<f64> = values.iter().filter(|x| x.is_finite()).map(|&x| f64::from(x)).collect();
+    if v.is_empty() {
+        return Value::Null;
+    }
+    v.sort_by(f64::total_cmp);
+    // Linear interpolation between order statistics (numpy's default).
+    let at = |q: f64| {
+        let pos = q * (v.len() - 1) as f64;
+        let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+        v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+    };
+    json!({
+        "count": v.len(),
+        "mean": v.iter().sum::<f64>() / v.len() as f64,
+        "min": v[0],
+        "p10": at(0.1),
+        "p25": at(0.25),
+        "p50": at(0.5),
+        "p75": at(0.75),
+        "p90": at(0.9),
+        "max": v[v.len() - 1],
+        "nan": values.len() - v.len(),
+    })
+}
+
+fn print_summary(s: &Value) {
+    println!(
+        "{} objects ({} synthesised, {} already complete) in {}",
+        s["objects"], s["objects_synthesised"], s["objects_skipped"], s["out"]
+    );
+    println!(
+        "grasps: {} optimised, {} valid ({:.3})",
+        s["optimised"],
+        s["valid"],
+        s["valid_fraction"].as_f64().unwrap_or(0.0)
+    );
+    println!(
+        "this run: {} grasps in {:.1} s on {} threads, {:.1} valid grasps per core-hour",
+        s["this_run"]["optimised"],
+        s["this_run"]["seconds"].as_f64().unwrap_or(0.0),
+        s["this_run"]["threads"],
+        s["valid_grasps_per_core_hour"].as_f64().unwrap_or(0.0)
+    );
+    if let Some(categories) = s["per_category"].as_object() {
+        for (name, c) in categories {
+            println!(
+                "  {name}: {} / {} valid ({:.3})",
+                c["valid"],
+                c["optimised"],
+                c["valid_fraction"].as_f64().unwrap_or(0.0)
+            );
+        }
+    }
+    println!("mean energy terms: {}", s["energy_terms_mean"]);
+    println!("Q1: {}", s["q1"]);
+}
+
+fn num_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_interpolate_and_skip_nan() {
+        let q = quantiles(&[4.0, 1.0, f32::NAN, 3.0, 2.0]);
+        assert_eq!(q["count"], 4);
+        assert_eq!(q["nan"], 1);
+        assert_eq!(q["p50"], 2.5);
+        assert_eq!((q["min"].as_f64(), q["max"].as_f64()), (Some(1.0), Some(4.0)));
+        assert_eq!(quantiles(&[]), Value::Null);
+    }
+
+    fn args(category: &[&str], instances: usize, scale: f32, out: PathBuf) -> SynthArgs {
+        SynthArgs {
+            objects: "bundled".into(),
+            category: category.iter().map(|c| (*c).to_owned()).collect(),
+            instances: Some(instances),
+            scale: vec![scale],
+            split: None,
+            per_object: 2,
+            steps: Some(40),
+            out,
+            seed: 0,
+            threads: Some(1),
+            params: None,
+            json: true,
+        }
+    }
+
+    #[test]
+    fn instances_keep_the_first_k_objects_of_each_category_at_every_scale() {
+        let manifest = bundled_set();
+        let args = args(&["box", "cylinder"], 2, 0.08, PathBuf::new());
+        let ids: Vec<&str> = select(&manifest, &args).iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["box-000-s0.08", "box-001-s0.08", "cylinder-000-s0.08", "cylinder-001-s0.08"]);
+    }
+
+    /// A tiny run (one box, two grasps, 40 steps) writes its file and manifest and summarises
+    /// with the documented keys; run again, it skips the finished object.
+    #[test]
+    fn a_tiny_run_summarises_and_resumes() {
+        let dir = tempfile::tempdir().unwrap();
+        let args = args(&["box"], 1, 0.06, dir.path().join("grasps"));
+        let first = synth(&args, 1).unwrap();
+        assert_eq!((first["optimised"].as_u64(), first["objects_synthesised"].as_u64()), (Some(2), Some(1)));
+        for key in ["valid", "valid_fraction", "valid_grasps_per_core_hour", "energy_terms_mean", "q1"] {
+            assert!(!first[key].is_null(), "{key}: {first}");
+        }
+        assert_eq!(first["per_category"]["box"]["optimised"], 2);
+        assert_eq!(first["energy_terms_mean"].as_object().unwrap().len(), 6);
+        assert!(dir.path().join("grasps/box-000-s0.06.safetensors").exists());
+        let again = synth(&args, 1).unwrap();
+        assert_eq!(
+            (again["objects_skipped"].as_u64(), again["this_run"]["optimised"].as_u64()),
+            (Some(1), Some(0))
+        );
+        assert_eq!(again["valid"], first["valid"]);
+    }
+}

@@ -319,12 +319,14 @@ fn collect(
         }
         // The run's success and returns are the task's: episodes that began at the goal grasp
         // (`EnvParams::start_at_goal`) train the policy but are not reported.
-        c.episodes.extend(env.drain_episodes().into_iter().filter(|e| !e.started_at_goal).map(|e| EpisodeSummary {
-            episode_return: e.episode_return,
-            terms: e.terms.values(),
-            length: e.length,
-            success: e.success,
-            final_distance: e.final_distance,
+        c.episodes.extend(env.drain_episodes().into_iter().filter(|e| !e.started_at_goal).map(|e| {
+            EpisodeSummary {
+                episode_return: e.episode_return,
+                terms: e.terms.values(),
+                length: e.length,
+                success: e.success,
+                final_distance: e.final_distance,
+            }
         }));
     }
     // V(s_{t+1}): the next step's value inside the chunk, the current observations' after it,

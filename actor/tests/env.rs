@@ -235,7 +235,9 @@ fn an_episode_started_at_the_goal_begins_in_the_grasp_and_says_so() {
     assert!(e.len() == 1 && e[0].started_at_goal, "{e:?}");
 
     // The default starts above the object, and says so too.
-    let mut env = VecEnv::new(1, Arc::clone(&hand), pool, EnvParams { episode_steps: 5, ..EnvParams::default() }).unwrap();
+    let mut env =
+        VecEnv::new(1, Arc::clone(&hand), pool, EnvParams { episode_steps: 5, ..EnvParams::default() })
+            .unwrap();
     for _ in 0..5 {
         env.step(&vec![0.0; hand.action_len()]).unwrap();
     }

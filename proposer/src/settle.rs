@@ -2,10 +2,10 @@
 //! come to rest in rapier, as the grasping environment's reset does it, so grasps are
 //! synthesised for the poses the environment will show.
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, convert};
+use nalgebra::{Isometry3, Quaternion, UnitQuaternion, convert};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use unidex_actor::sim::{SimParams, SimState, Tabletop};
+use unidex_actor::sim::{SimParams, SimState, Tabletop, drop_and_settle, uniform_rotation};
 use unidex_common::hand::HandModel;
 use unidex_common::objects::PreparedObject;
 
@@ -47,35 +47,13 @@ pub fn settle(
             Some([w, x, y, z]) => UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
             None => uniform_rotation(rng),
         };
-        let (low, high) = object
-            .mesh
-            .vertices
-            .iter()
-            .map(|v| (rotation * v).z)
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), z| (lo.min(z), hi.max(z)));
-        let drop = Isometry3::from_parts(Translation3::new(0.0, 0.0, params.drop_height - low), rotation);
-        let parked = Isometry3::translation(0.0, 0.0, params.drop_height - low + high + 0.5);
         let mut world = Tabletop::new(hand, &object.pieces, &params.sim)?;
-        world.place(&drop, &parked, &vec![0.0; hand.dof()])?;
-        world.settle(params.max_steps)?;
+        drop_and_settle(&mut world, &object.mesh, rotation, params.drop_height, params.max_steps)?;
         let mut state = SimState::default();
         world.state(&mut state);
         Ok(convert(state.object))
     };
     run().map_err(|e| e.with_object(&object.id))
-}
-
-/// A rotation drawn uniformly from SO(3) (Shoemake's subgroup algorithm).
-fn uniform_rotation(rng: &mut impl Rng) -> UnitQuaternion<f32> {
-    let (u1, u2, u3): (f32, f32, f32) = (rng.random(), rng.random(), rng.random());
-    let tau = std::f32::consts::TAU;
-    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-    UnitQuaternion::from_quaternion(Quaternion::new(
-        b * (tau * u3).cos(),
-        a * (tau * u2).sin(),
-        a * (tau * u2).cos(),
-        b * (tau * u3).sin(),
-    ))
 }
 
 #[cfg(test)]

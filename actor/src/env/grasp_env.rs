@@ -11,7 +11,7 @@ use unidex_common::env::{Goal, ObsField, RewardInputs, RewardTerms, reward_terms
 use super::canonical::YawFrame;
 use super::object_pool::ObjectPool;
 use super::{EnvError, EnvParams, HandSetup};
-use crate::sim::{SimError, SimState, Tabletop, TopDownSqueeze};
+use crate::sim::{SimError, SimState, Tabletop, TopDownSqueeze, drop_and_settle, uniform_rotation};
 
 /// What one step of one environment produced.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -174,21 +174,18 @@ impl GraspEnv {
             Tabletop::new(&self.hand.model, &object.pieces, &self.params.sim).map_err(sim_error)?;
         let rotation = match self.params.drop_rotation {
             Some([w, x, y, z]) => UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-            None => random_rotation(&mut self.rng),
+            None => uniform_rotation(&mut self.rng),
         };
-        let (low, high) = object
-            .mesh
-            .vertices
-            .iter()
-            .map(|v| (rotation * v).z)
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), z| (lo.min(z), hi.max(z)));
-        let object_pose =
-            Isometry3::from_parts(Translation3::new(0.0, 0.0, self.params.drop_height - low), rotation);
         // Settle first, with the hand well out of the way; then place it over the object.
-        let parked = Isometry3::translation(0.0, 0.0, self.params.drop_height - low + high + 0.5);
+        drop_and_settle(
+            &mut world,
+            &object.mesh,
+            rotation,
+            self.params.drop_height,
+            self.params.settle_max_steps,
+        )
+        .map_err(sim_error)?;
         let zeros = vec![0.0; self.hand.model.dof()];
-        world.place(&object_pose, &parked, &zeros).map_err(sim_error)?;
-        world.settle(self.params.settle_max_steps).map_err(sim_error)?;
         world.state(&mut self.state);
         let settled = self.state.object;
         let start = Point3::from(settled.translation.vector);
@@ -226,7 +223,8 @@ impl GraspEnv {
         };
         // The hand starts straight above its goal, its joints at zero; or at the goal itself.
         let goal_root = settled * goal.root_in_object;
-        let at_goal = self.params.start_at_goal > 0.0 && self.rng.random_bool(f64::from(self.params.start_at_goal));
+        let at_goal =
+            self.params.start_at_goal > 0.0 && self.rng.random_bool(f64::from(self.params.start_at_goal));
         let (start_root, start_joints) = if at_goal {
             (goal_root, goal.joints.as_slice())
         } else {
@@ -547,19 +545,6 @@ fn grasp_heading(vertices: &[Point3<f32>], center: &Point3<f32>, flip: bool) -> 
 fn yawed(pose: &Isometry3<f32>, yaw: f32, about: &Isometry3<f32>) -> Isometry3<f32> {
     let c = Translation3::from(about.translation.vector);
     c * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * c.inverse() * pose
-}
-
-/// A uniformly random rotation (Shoemake's method).
-fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f32> {
-    let (u1, u2, u3): (f32, f32, f32) = (rng.random(), rng.random(), rng.random());
-    let tau = std::f32::consts::TAU;
-    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-    UnitQuaternion::from_quaternion(Quaternion::new(
-        b * (tau * u3).cos(),
-        a * (tau * u2).sin(),
-        a * (tau * u2).cos(),
-        b * (tau * u3).sin(),
-    ))
 }
 
 fn xyz(v: &Vector3<f32>) -> [f32; 3] {

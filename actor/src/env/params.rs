@@ -98,7 +98,10 @@ impl EnvParams {
             }
         }
         if !(0.0..=1.0).contains(&self.start_at_goal) {
-            return Err(EnvError::Params(format!("start_at_goal {} is not a probability", self.start_at_goal)));
+            return Err(EnvError::Params(format!(
+                "start_at_goal {} is not a probability",
+                self.start_at_goal
+            )));
         }
         if !(self.action_smoothing > 0.0 && self.action_smoothing <= 1.0) {
             return Err(EnvError::Params(format!(

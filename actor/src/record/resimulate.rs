@@ -238,4 +238,3 @@ fn difference(a: &Value, b: &Value, path: &str) -> Option<(String, String, Strin
         _ => None,
     }
 }
-

@@ -11,6 +11,7 @@
 //! | `state.rs` | [`SimState`], the plain-data readout |
 //! | `squeeze.rs` | [`TopDownSqueeze`], the scripted grasp that proves the physics can hold |
 //! | `tabletop.rs` | [`Tabletop`]: one world and its control step |
+//! | `drop.rs` | [`drop_and_settle`]: an object let go above the table comes to rest |
 //! | `error.rs` | [`SimError`] |
 //!
 //! Why it is built this way (impulse joints, force-based motors, a motorised root anchor,
@@ -18,6 +19,7 @@
 
 mod contacts;
 mod drive;
+mod drop;
 mod error;
 mod forces;
 mod hand;
@@ -28,6 +30,7 @@ mod state;
 mod tabletop;
 
 pub use drive::RejectedInputs;
+pub use drop::{drop_and_settle, uniform_rotation};
 pub use error::SimError;
 pub use hand::JointViolation;
 pub use params::{JointModel, RootDrive, SimParams};

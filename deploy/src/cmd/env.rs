@@ -13,8 +13,8 @@ use serde_json::json;
 use unidex_actor::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
 use unidex_actor::record::{EnvRecorder, env_setup};
 use unidex_common::env::RewardTerms;
-use unidex_learner::params::normal;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
+use unidex_learner::params::normal;
 
 /// `unidex env ...`
 #[derive(Subcommand)]

@@ -295,6 +295,8 @@ fn rollout(
         "policy": format!("{policy:?}").to_lowercase(),
         "action_noise": action_noise,
         "episodes": done.len(),
+        // Counted in the figures below, unlike in a training run's metrics.
+        "started_at_goal": done.iter().filter(|e| e.started_at_goal).count(),
         "success_rate": mean(&|e| f32::from(u8::from(e.success))),
         "mean_return": mean(&|e| e.episode_return),
         "mean_final_distance": mean(&|e| e.final_distance),

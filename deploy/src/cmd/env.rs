@@ -108,15 +108,7 @@ impl EnvArgs {
     }
 
     pub(crate) fn env_params(&self) -> anyhow::Result<EnvParams> {
-        let mut params = match &self.params {
-            Some(path) => {
-                let text =
-                    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-                serde_json::from_str(&text)
-                    .with_context(|| format!("{}: not valid environment parameters", path.display()))?
-            }
-            None => EnvParams::default(),
-        };
+        let mut params: EnvParams = super::params_file(self.params.as_deref(), "environment parameters")?;
         params.seed = self.seed;
         Ok(params)
     }
@@ -158,7 +150,7 @@ fn progress(len: u64, what: &str) -> ProgressBar {
 /// Runs an `unidex env` subcommand.
 pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
     let (EnvCommand::Bench { envs, objects, .. } | EnvCommand::Rollout { envs, objects, .. }) = &cmd;
-    let threads = objects.threads.unwrap_or_else(num_cores).min(*envs).max(1);
+    let threads = objects.threads.unwrap_or_else(super::num_cores).min(*envs).max(1);
     let pool =
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     pool.install(|| match cmd {
@@ -167,10 +159,6 @@ pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
             rollout(policy, episodes, envs, action_noise, &objects, record.as_deref(), json)
         }
     })
-}
-
-fn num_cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// The hand and the prepared objects for `envs` environments.

@@ -64,7 +64,7 @@ pub struct SynthArgs {
 /// Runs `unidex synth`.
 pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.per_object > 0, "--per-object must be at least 1");
-    let threads = args.threads.unwrap_or_else(num_cores).max(1);
+    let threads = args.threads.unwrap_or_else(super::num_cores).max(1);
     let pool =
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     let summary = pool.install(|| synth(args, threads))?;
@@ -78,15 +78,7 @@ pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
 
 /// The run itself, on the current rayon pool of `threads` threads; returns the summary.
 fn synth(args: &SynthArgs, threads: usize) -> anyhow::Result<Value> {
-    let mut params: SynthParams = match &args.params {
-        Some(path) => {
-            let text =
-                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            serde_json::from_str(&text)
-                .with_context(|| format!("{}: not valid synthesis parameters", path.display()))?
-        }
-        None => SynthParams::default(),
-    };
+    let mut params: SynthParams = super::params_file(args.params.as_deref(), "synthesis parameters")?;
     if let Some(steps) = args.steps {
         params.anneal.steps = steps;
     }
@@ -324,10 +316,6 @@ fn print_summary(s: &Value) {
     }
     println!("mean energy terms: {}", s["energy_terms_mean"]);
     println!("Q1: {}", s["q1"]);
-}
-
-fn num_cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 #[cfg(test)]

@@ -3,18 +3,23 @@
 //! hand.
 //!
 //! Each direction gets a fresh rapier world with no table: the hand's root welded at the
-//! grasp pose, the object at its grasp pose, gravity turned to that direction. The finger
-//! targets are the grasp's joints closed a little further toward the object (DexGraspNet's
-//! practice: a grasp optimised to touch exerts no force, so the targets are set slightly
-//! inside the object and the position motors press). The object must stay within
-//! [`ValidateParams::max_displacement`] of its start for [`ValidateParams::duration`].
+//! grasp pose, the object at its grasp pose. A grasp optimised to touch exerts no force, so
+//! the finger targets are set past the contacts and the position motors press (DexGraspNet's
+//! practice): first with gravity off for [`ValidateParams::close_duration`] — the press
+//! settles the contacts and moves the object a few millimetres, at most
+//! [`ValidateParams::max_displacement`] —, then with gravity along the direction, when the
+//! object must stay within `max_displacement` of where the close left it for
+//! [`ValidateParams::duration`].
 //!
-//! The closing direction is the one that moves the hand's touching contact candidates into
-//! the object fastest: the joint gradient of the summed signed distances of the candidates
-//! within [`ValidateParams::contact_distance`] of the surface, scaled so that the joint that
-//! moves most moves by [`ValidateParams::squeeze`].
+//! The press: every link with a contact candidate within [`ValidateParams::contact_distance`]
+//! of the surface pushes [`ValidateParams::press_force`] along the object's inward normal at
+//! its nearest candidate. The finger targets are offset by the joint change whose motor
+//! torques (stiffness × offset) produce those forces: Δq = −(F/k) Σᵢ Jᵢᵀnᵢ, each joint's
+//! change at most [`ValidateParams::max_press`]. A press per link rather than per joint makes
+//! a fingertip touching at a short lever press as hard as a whole finger touching at a long
+//! one (`BENCHMARKS.md`, "Grasp synthesis", compares the two).
 
-use nalgebra::{Isometry3, convert};
+use nalgebra::{Isometry3, Point3, Vector3, convert};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use unidex_actor::sim::{SimError, SimParams, SimState, Tabletop};
@@ -41,15 +46,19 @@ pub struct ValidateParams {
     /// [`GRAVITY_DIRECTIONS`]. Default: the environment's `SimParams::default()` with
     /// `table: false`, so the hand alone holds the object.
     pub sim: SimParams,
-    /// How much further than the grasp the finger targets close (rad): the change of the
-    /// joint that changes most; the others change in proportion to how much they move the
-    /// touching points into the object. Default 0.2 (a 0.2 N·m press at the default finger
-    /// stiffness of 1 N·m/rad).
-    pub squeeze: f64,
-    /// Contact candidates closer to the object than this (m; inside counts) set the closing
-    /// direction. Default 0.005.
+    /// The force with which each touching link presses into the object (N): the finger
+    /// targets are offset by the joint change whose motor torques produce it. Default 4.
+    pub press_force: f64,
+    /// The largest change of one joint's target that a press makes (rad). Default 0.3.
+    pub max_press: f64,
+    /// A link touches when one of its contact candidates is closer to the object than this
+    /// (m; inside counts). Default 0.005.
     pub contact_distance: f64,
-    /// Simulated time per gravity direction (s). Default 1.0.
+    /// Simulated time the hand closes to the squeezed targets with gravity off, before gravity
+    /// turns on (s). The press moves the object a little (a few mm) as the contacts settle;
+    /// the hold is measured from where the object is then. Default 0.25.
+    pub close_duration: f32,
+    /// Simulated time per gravity direction, after the close (s). Default 1.0.
     pub duration: f32,
     /// Largest distance the object's frame may move from its start while a direction is
     /// simulated (m). Default 0.02.
@@ -62,8 +71,10 @@ impl Default for ValidateParams {
     fn default() -> Self {
         Self {
             sim: SimParams { table: false, ..SimParams::default() },
-            squeeze: 0.2,
+            press_force: 4.0,
+            max_press: 0.3,
             contact_distance: 0.005,
+            close_duration: 0.25,
             duration: 1.0,
             max_displacement: 0.02,
             max_penetration: 0.001,
@@ -72,10 +83,21 @@ impl Default for ValidateParams {
 }
 
 impl ValidateParams {
-    /// Control steps simulated per direction: `duration` at the simulator's control rate.
+    /// Control steps simulated per direction under gravity: `duration` at the simulator's
+    /// control rate.
     #[must_use]
     pub fn steps(&self) -> usize {
-        (self.duration * self.sim.control_hz).round().max(0.0) as usize
+        self.control_steps(self.duration)
+    }
+
+    /// Control steps the hand closes without gravity: `close_duration` at the control rate.
+    #[must_use]
+    pub fn close_steps(&self) -> usize {
+        self.control_steps(self.close_duration)
+    }
+
+    fn control_steps(&self, seconds: f32) -> usize {
+        (seconds * self.sim.control_hz).round().max(0.0) as usize
     }
 
     /// `Ok` when the numbers make sense: a finite non-negative squeeze, contact distance and
@@ -87,8 +109,10 @@ impl ValidateParams {
             })
         };
         for (what, value) in [
-            ("validate.squeeze", self.squeeze),
+            ("validate.press_force", self.press_force),
+            ("validate.max_press", self.max_press),
             ("validate.contact_distance", self.contact_distance),
+            ("validate.close_duration", f64::from(self.close_duration)),
             ("validate.duration", f64::from(self.duration)),
             ("validate.max_displacement", f64::from(self.max_displacement)),
             ("validate.max_penetration", f64::from(self.max_penetration)),
@@ -169,9 +193,8 @@ impl<'a> Validator<'a> {
         Ok(object_penetration(&self.sdf, &poses32, object.surface_points())?)
     }
 
-    /// The joint targets that press `grasp` into `object`: the grasp's joints moved along the
-    /// closing direction (see the module docs), clamped to the limits and coupled. The grasp's
-    /// own joints when no candidate touches.
+    /// The joint targets that press `grasp` into `object` (see the module docs): clamped to
+    /// the limits and coupled; the grasp's own joints when no finger touches.
     pub fn squeeze_targets(
         &self,
         object: &SceneObject,
@@ -180,24 +203,35 @@ impl<'a> Validator<'a> {
         let chain = self.hand.chain();
         let mut poses = vec![Isometry3::identity(); chain.link_count()];
         chain.forward(grasp, &mut poses)?;
-        let mut forces = LinkForces::new(chain.link_count());
+        // Each touching link's nearest candidate: (signed distance, point, outward normal).
+        let mut nearest: Vec<Option<(f64, Point3<f64>, Vector3<f64>)>> = vec![None; chain.link_count()];
         for p in self.hand.contact_pool() {
             let x = poses[p.link] * p.pos;
             let surface = object.signed_distance(&x);
-            if surface.distance < self.params.contact_distance {
-                forces.add(p.link, &x, &surface.normal);
+            let closer = nearest[p.link].is_none_or(|(d, _, _)| surface.distance < d);
+            if surface.distance < self.params.contact_distance && closer {
+                nearest[p.link] = Some((surface.distance, x, surface.normal));
             }
         }
-        let mut gradient = Tangent::zeros(chain.dof());
-        chain.pull_back(grasp, &poses, &mut forces, &mut gradient);
+        // Position motors of stiffness k turn a target offset Δq into torques k·Δq; the offset
+        // whose torques make each touching link i push F into the object is
+        // Δq = −(F/k) Σᵢ ∂dᵢ/∂q (statics: τ = Jᵀf, with ∂dᵢ/∂q = Jᵢᵀnᵢ). Links only the root
+        // moves add nothing: they can push back, not press.
         let coupling = self.hand.coupling();
-        coupling.fold_gradient(&grasp.joints, &mut gradient.joints)?;
-        let largest = gradient.joints.iter().map(|g| g.abs()).fold(0.0, f64::max);
-        let mut targets = grasp.joints.clone();
-        if largest > 0.0 {
-            for ((t, g), joint) in targets.iter_mut().zip(&gradient.joints).zip(&self.hand.model().joints) {
-                *t = joint.clamp(*t - self.params.squeeze * g / largest);
+        let mut torque = Tangent::zeros(chain.dof());
+        let mut forces = LinkForces::new(chain.link_count());
+        for (link, contact) in nearest.iter().enumerate() {
+            if let Some((_, point, normal)) = contact {
+                forces.add(link, point, normal);
             }
+        }
+        chain.pull_back(grasp, &poses, &mut forces, &mut torque);
+        coupling.fold_gradient(&grasp.joints, &mut torque.joints)?;
+        let scale = self.params.press_force / f64::from(self.params.sim.finger_stiffness);
+        let limit = self.params.max_press;
+        let mut targets = grasp.joints.clone();
+        for ((t, g), joint) in targets.iter_mut().zip(&torque.joints).zip(&self.hand.model().joints) {
+            *t = joint.clamp(*t - (scale * g).clamp(-limit, limit));
         }
         coupling.apply(&mut targets)?;
         Ok(targets)
@@ -217,21 +251,40 @@ impl<'a> Validator<'a> {
         let model = self.hand.model();
         let mut world = Tabletop::new(model, pieces, &params)?;
         let joints: Vec<f32> = grasp.joints.iter().map(|&q| q as f32).collect();
-        let start: Isometry3<f32> = convert(*object.pose());
-        world.place(&start, &convert(grasp.root()), &joints)?;
+        world.place(&convert(*object.pose()), &convert(grasp.root()), &joints)?;
         let fingers: Vec<f32> =
             self.hand.coupling().actuation().finger_joints().iter().map(|&j| targets[j] as f32).collect();
         let mut state = SimState::default();
+        // A blown-up world is a grasp that failed, not a failed run.
+        let step = |world: &mut Tabletop, state: &mut SimState| match world.step(&[0.0; 6], &fingers) {
+            Ok(()) => {
+                world.state(state);
+                Ok(true)
+            }
+            Err(SimError::NonFiniteState { .. }) => Ok(false),
+            Err(e) => Err(ProposerError::from(e)),
+        };
+        world.set_gravity(&Vector3::zeros());
+        let placed = object.pose().translation.vector.cast::<f32>();
+        world.state(&mut state);
+        for _ in 0..self.params.close_steps() {
+            if !step(&mut world, &mut state)? {
+                return Ok(f32::INFINITY);
+            }
+        }
+        // A press that shoves the object out of place is no grasp either.
+        let pushed = (state.object.translation.vector - placed).norm();
+        if pushed > self.params.max_displacement {
+            return Ok(pushed);
+        }
+        let start = state.object.translation.vector;
+        world.set_gravity(&params.gravity_vector());
         let mut largest = 0.0f32;
         for _ in 0..self.params.steps() {
-            match world.step(&[0.0; 6], &fingers) {
-                Ok(()) => {}
-                // A blown-up world is a grasp that failed, not a failed run.
-                Err(SimError::NonFiniteState { .. }) => return Ok(f32::INFINITY),
-                Err(e) => return Err(e.into()),
+            if !step(&mut world, &mut state)? {
+                return Ok(f32::INFINITY);
             }
-            world.state(&mut state);
-            largest = largest.max((state.object.translation.vector - start.translation.vector).norm());
+            largest = largest.max((state.object.translation.vector - start).norm());
             if largest > self.params.max_displacement {
                 break;
             }

@@ -276,6 +276,13 @@ impl Tabletop {
         out.object_angvel = s.object_angvel;
     }
 
+    /// Turns gravity to `gravity` (m/s², world frame) from the next step on, in place of
+    /// [`SimParams::gravity_vector`]: grasp validation closes the hand without gravity, then
+    /// turns it on.
+    pub fn set_gravity(&mut self, gravity: &Vector3<f32>) {
+        self.world.gravity = Vector::new(gravity.x, gravity.y, gravity.z);
+    }
+
     /// Command values replaced or clamped since the world was built.
     pub fn rejected_inputs(&self) -> RejectedInputs {
         self.drive.rejected()

@@ -140,13 +140,39 @@ fn a_penetrating_grasp_and_an_open_hand_fail() {
     assert!(fell >= 5, "{verdict:?}");
 }
 
+/// The press is what holds: the enveloping grasp's fingers closed to the grasp itself (no
+/// press) let the box go, and the press's targets close only the joints of fingers that touch.
+#[test]
+fn the_press_holds_the_grasp() {
+    let hand = SynthHand::shadow_hand().unwrap();
+    let (object, prepared) = box_against_the_palm();
+    let unpressed =
+        Validator::new(&hand, ValidateParams { press_force: 0.0, ..ValidateParams::default() }).unwrap();
+    let grasp = enveloping(&unpressed, &object);
+    assert_eq!(unpressed.squeeze_targets(&object, &grasp).unwrap(), grasp.joints);
+    let verdict = unpressed.validate(&object, &prepared.pieces, &grasp).unwrap();
+    assert!(!verdict.passed, "{verdict:?}");
+
+    let pressed = Validator::new(&hand, ValidateParams::default()).unwrap();
+    let targets = pressed.squeeze_targets(&object, &grasp).unwrap();
+    let model = hand.model();
+    let moved = |name: &str| {
+        let j = model.joint_index(name).unwrap();
+        targets[j] - grasp.joints[j]
+    };
+    // MF, RF and LF were closed onto the box (`enveloping`); FF was left hooked in the air.
+    assert!(moved("MFJ2") > 0.01 && moved("RFJ2") > 0.01 && moved("LFJ2") > 0.01, "{targets:?}");
+    assert_eq!(moved("FFJ2"), 0.0, "FF touches nothing");
+}
+
 #[test]
 fn defaults_are_documented() {
     let p = ValidateParams::default();
-    assert_eq!((p.squeeze, p.contact_distance, p.duration), (0.2, 0.005, 1.0));
+    assert_eq!((p.press_force, p.max_press, p.contact_distance), (4.0, 0.3, 0.005));
+    assert_eq!((p.close_duration, p.duration), (0.25, 1.0));
     assert_eq!((p.max_displacement, p.max_penetration), (0.02, 0.001));
     assert_eq!(p.sim, SimParams { table: false, ..SimParams::default() });
-    assert_eq!(p.steps(), 60);
-    let err = ValidateParams { squeeze: f64::NAN, ..p }.validate().unwrap_err().to_string();
-    assert!(err.contains("validate.squeeze"), "{err}");
+    assert_eq!((p.close_steps(), p.steps()), (15, 60));
+    let err = ValidateParams { press_force: f64::NAN, ..p }.validate().unwrap_err().to_string();
+    assert!(err.contains("validate.press_force"), "{err}");
 }

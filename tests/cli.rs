@@ -277,3 +277,54 @@ fn plot_draws_the_learning_curve_and_names_a_bad_line() {
     assert!(said.contains("bad.jsonl") && said.contains("line 2"), "{said}");
     assert!(!png.exists(), "nothing written for a refused file");
 }
+
+#[test]
+fn synth_writes_the_documented_dataset_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps");
+    let out_arg = out.to_str().unwrap();
+    let args = [
+        "synth", "--category", "box", "--instances", "1", "--scale", "0.06", "--per-object", "2", "--steps",
+        "300", "--out", out_arg, "--json", "--log", "warn",
+    ];
+    let summary = json(&args);
+    assert_eq!((summary["optimised"].as_u64(), summary["objects_synthesised"].as_u64()), (Some(2), Some(1)));
+    let valid = summary["valid"].as_u64().unwrap();
+    assert_eq!(summary["valid_fraction"].as_f64(), Some(valid as f64 / 2.0));
+    assert_eq!(summary["per_category"]["box"]["optimised"].as_u64(), Some(2));
+    assert_eq!(summary["q1"]["count"].as_u64(), Some(2));
+    for term in ["fc", "dis", "pen", "tpen", "joints", "spen"] {
+        assert!(summary["energy_terms_mean"][term].as_f64().is_some_and(f64::is_finite), "{term}: {summary}");
+    }
+
+    // The file opens as plain safetensors with the documented tensors.
+    let file = out.join("box-000-s0.06.safetensors");
+    let bytes = std::fs::read(&file).unwrap();
+    let tensors = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    for (name, shape) in [
+        ("translation", vec![2, 3]),
+        ("rotation", vec![2, 4]),
+        ("joints", vec![2, 22]),
+        ("object_pose", vec![2, 7]),
+        ("valid", vec![2]),
+        ("q1", vec![2]),
+        ("penetration", vec![2]),
+    ] {
+        let t = tensors.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(t.shape(), shape.as_slice(), "{name}");
+    }
+    let valid_flags = tensors.tensor("valid").unwrap();
+    assert_eq!(valid_flags.data().iter().map(|&b| u64::from(b)).sum::<u64>(), valid);
+    let manifest: Value = serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    assert!(manifest.to_string().contains("box-000-s0.06"), "{manifest}");
+
+    // A rerun finds the object done; another configuration into the same directory is refused
+    // with the file named, and the file is left as it was.
+    let again = json(&args);
+    assert_eq!((again["objects_skipped"].as_u64(), again["this_run"]["optimised"].as_u64()), (Some(1), Some(0)));
+    let mut other = args;
+    other[10] = "400";
+    let said = failure(&other);
+    assert!(said.contains("box-000-s0.06.safetensors"), "{said}");
+    assert_eq!(std::fs::read(&file).unwrap(), bytes, "the finished file is untouched");
+}

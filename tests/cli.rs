@@ -284,8 +284,22 @@ fn synth_writes_the_documented_dataset_and_resumes() {
     let out = dir.path().join("grasps");
     let out_arg = out.to_str().unwrap();
     let args = [
-        "synth", "--category", "box", "--instances", "1", "--scale", "0.06", "--per-object", "2", "--steps",
-        "300", "--out", out_arg, "--json", "--log", "warn",
+        "synth",
+        "--category",
+        "box",
+        "--instances",
+        "1",
+        "--scale",
+        "0.06",
+        "--per-object",
+        "2",
+        "--steps",
+        "300",
+        "--out",
+        out_arg,
+        "--json",
+        "--log",
+        "warn",
     ];
     let summary = json(&args);
     assert_eq!((summary["optimised"].as_u64(), summary["objects_synthesised"].as_u64()), (Some(2), Some(1)));
@@ -321,7 +335,10 @@ fn synth_writes_the_documented_dataset_and_resumes() {
     // A rerun finds the object done; another configuration into the same directory is refused
     // with the file named, and the file is left as it was.
     let again = json(&args);
-    assert_eq!((again["objects_skipped"].as_u64(), again["this_run"]["optimised"].as_u64()), (Some(1), Some(0)));
+    assert_eq!(
+        (again["objects_skipped"].as_u64(), again["this_run"]["optimised"].as_u64()),
+        (Some(1), Some(0))
+    );
     let mut other = args;
     other[10] = "400";
     let said = failure(&other);

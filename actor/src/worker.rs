@@ -13,7 +13,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unidex_common::env::RewardTerms;
 use unidex_common::msg::{EpisodeSummary, Keys, RolloutChunk, WeightsMsg};
-use unidex_learner::{ActorCritic, Observations, PolicyDims, PpoConfig};
+use unidex_common::policy::{ActorCritic, Observations, PolicyDims, PpoConfig};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;

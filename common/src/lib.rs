@@ -11,6 +11,8 @@
 //! - [`env`]: what the grasping environment means: observation layout, reward, goals.
 //! - [`metrics`]: the grasp metrics of §C.3.1 — Q1 (the ε-metric), object and table
 //!   penetration, and the diversity of grasp sets.
+//! - [`policy`]: the actor–critic networks, their safetensors weights and the PPO
+//!   hyper-parameter presets — what the actors run and the learner trains.
 //! - [`msg`]: the wire — the key expressions of a run and every message schema.
 //! - [`record`]: recordings — the MCAP channels of rollouts and runs, written and read back.
 #![deny(missing_docs)]
@@ -21,4 +23,5 @@ pub mod hand;
 pub mod metrics;
 pub mod msg;
 pub mod objects;
+pub mod policy;
 pub mod record;

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use crate::LearnerError;
-use crate::params::{ParamLayout, Reader, layout_blobs, serialize};
+use unidex_common::policy::params::{ParamLayout, Reader, layout_blobs, serialize};
 
 /// Elements per parallel task: big enough to amortise the split, small enough to balance.
 const CHUNK: usize = 1 << 15;
@@ -70,7 +70,7 @@ impl Adam {
         blobs.extend(layout_blobs(layout, &self.v, "adam.v."));
         let mut meta = extra;
         meta.insert("adam.step".into(), self.step.to_string());
-        serialize(&blobs, meta)
+        Ok(serialize(&blobs, meta)?)
     }
 
     /// Restores moments and step count from [`Self::to_safetensors`] bytes; returns the

@@ -30,7 +30,7 @@ pub enum LearnerError {
         /// What was given.
         got: String,
     },
-    /// Safetensors bytes that do not decode or lack a tensor the network needs.
+    /// Optimiser-state safetensors bytes that do not decode or lack a tensor.
     #[error("safetensors {what}: {reason}")]
     Safetensors {
         /// Which file or tensor.
@@ -38,12 +38,9 @@ pub enum LearnerError {
         /// What is wrong with it.
         reason: String,
     },
-    /// Not a preset name.
-    #[error("unknown preset {0:?} (expected paper, cpu or smoke)")]
-    UnknownPreset(String),
-    /// The math thread pool could not be built.
-    #[error("cannot build the math thread pool: {0}")]
-    ThreadPool(String),
+    /// The policy refused its input, weights or configuration.
+    #[error(transparent)]
+    Policy(#[from] unidex_common::policy::PolicyError),
 }
 
 impl LearnerError {

@@ -5,7 +5,7 @@
 //! forward and backward — independent, so on two threads at once — the PointNet backward, the
 //! KL-adaptive learning rate, the global gradient-norm clip and the Adam step.
 //!
-//! Call [`Ppo::update`] inside [`math_pool`](crate::math_pool)`.install(..)`: the actor/critic
+//! Call [`Ppo::update`] inside [`math_pool`](unidex_common::policy::math_pool)`.install(..)`: the actor/critic
 //! fork and the matrix products use that pool's threads, which flush denormals.
 
 use std::collections::HashMap;
@@ -17,9 +17,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::adam::{Adam, grad_norm};
-use crate::mlp::MlpCache;
-use crate::policy::{ActorCritic, HALF_LN_TAU, Observations, PolicyDims};
-use crate::{LearnerError, PpoConfig};
+use unidex_common::policy::mlp::MlpCache;
+use unidex_common::policy::{ActorCritic, HALF_LN_TAU, Observations, PolicyDims, PpoConfig};
+
+use crate::LearnerError;
 
 /// A batch of transitions, flattened over steps and envs (`n` samples).
 #[derive(Clone, Debug, Default)]
@@ -449,7 +450,7 @@ impl Ppo {
 
     /// Replaces the weights and statistics (see [`ActorCritic::load_safetensors`]).
     pub fn load_weights(&mut self, bytes: &[u8]) -> Result<(), LearnerError> {
-        self.policy.load_safetensors(bytes)
+        Ok(self.policy.load_safetensors(bytes)?)
     }
 }
 
@@ -750,7 +751,7 @@ mod tests {
         b.log_probs = log_prob(&ppo);
         b.advantages = (0..64).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
         let before = log_prob(&ppo);
-        let pool = crate::math_pool(2).unwrap();
+        let pool = unidex_common::policy::math_pool(2).unwrap();
         let first = pool.install(|| ppo.update(&b)).unwrap();
         let mut last = first;
         for _ in 0..5 {
@@ -768,7 +769,7 @@ mod tests {
     fn the_ratio_starts_at_one_whatever_the_actors_log_probs() {
         let (mut cfg, dims) = tiny(5);
         (cfg.epochs, cfg.minibatches) = (1, 1);
-        let pool = crate::math_pool(1).unwrap();
+        let pool = unidex_common::policy::math_pool(1).unwrap();
         for shift in [-3.0f32, 3.0] {
             let mut ppo = Ppo::new(cfg.clone(), dims, 4);
             let mut b = batch(&ppo, 32, 2, 3);

@@ -18,7 +18,9 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::checkpoint::{Checkpoint, Counters};
-use crate::{PolicyDims, Ppo, PpoBatch, PpoConfig, Rollout, gae, math_pool};
+use unidex_common::policy::{PolicyDims, PpoConfig, math_pool};
+
+use crate::{Ppo, PpoBatch, Rollout, gae};
 
 /// How the learner runs.
 #[derive(Clone, Debug)]

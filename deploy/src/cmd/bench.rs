@@ -10,7 +10,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_common::hand::{HandModel, HandSdf, Kinematics, TensorHand, tensor_hand::root_tensors};
-use unidex_learner::{PolicyDims, Ppo, PpoBatch, PpoConfig};
+use unidex_common::policy::{PolicyDims, PpoConfig};
+use unidex_learner::{Ppo, PpoBatch};
 
 /// `unidex bench ...`
 #[derive(Subcommand)]
@@ -73,7 +74,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     let threads = common.threads.unwrap_or(0);
     let pool = match cmd {
         // The learner's own pool: its workers flush denormals, as in training.
-        BenchCommand::PpoUpdate { .. } => unidex_learner::math_pool(threads)?,
+        BenchCommand::PpoUpdate { .. } => unidex_common::policy::math_pool(threads)?,
         _ => rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -242,8 +243,9 @@ fn ms_per_update(cfg: PpoConfig, samples: usize, args: &BenchArgs) -> anyhow::Re
     let points = cfg.net.cloud_points;
     let mut ppo = Ppo::new(cfg, dims, 0);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut randn =
-        |n: usize| -> Vec<f32> { (0..n).map(|_| unidex_learner::params::normal(&mut rng) as f32).collect() };
+    let mut randn = |n: usize| -> Vec<f32> {
+        (0..n).map(|_| unidex_common::policy::params::normal(&mut rng) as f32).collect()
+    };
     let batch = PpoBatch {
         states: randn(samples * dims.state),
         object: vec![0; samples],

@@ -14,7 +14,7 @@ use unidex_actor::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, Scripted
 use unidex_actor::record::{EnvRecorder, env_setup};
 use unidex_common::env::RewardTerms;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
-use unidex_learner::params::normal;
+use unidex_common::policy::params::normal;
 
 /// `unidex env ...`
 #[derive(Subcommand)]

@@ -16,8 +16,8 @@ use unidex_actor::env::{HandSetup, ObjectPool};
 use unidex_actor::worker::{self, RecordTo, WorkerConfig};
 use unidex_common::env::ObsConfig;
 use unidex_common::msg::{Keys, Metrics};
+use unidex_common::policy::{PolicyDims, PpoConfig};
 use unidex_learner::trainer::{self, Trainer, TrainerConfig};
-use unidex_learner::{PolicyDims, PpoConfig};
 use zenoh::Wait;
 
 use super::env::EnvArgs;

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use rand::Rng;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
-use crate::LearnerError;
+use super::PolicyError;
 
 /// One named tensor: `shape` elements starting at `offset` in the flat buffer.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -109,25 +109,31 @@ pub fn normal(rng: &mut impl Rng) -> f64 {
 }
 
 /// A tensor to be written: its name, dtype, shape and little-endian bytes.
-pub(crate) struct Blob {
+pub struct Blob {
+    /// Tensor name.
     pub name: String,
+    /// Element type.
     pub dtype: Dtype,
+    /// Shape.
     pub shape: Vec<usize>,
+    /// Little-endian element bytes.
     pub bytes: Vec<u8>,
 }
 
 impl Blob {
+    /// An f32 tensor.
     pub fn f32(name: String, shape: Vec<usize>, data: &[f32]) -> Self {
         Self { name, dtype: Dtype::F32, shape, bytes: data.iter().flat_map(|x| x.to_le_bytes()).collect() }
     }
 
+    /// An f64 tensor.
     pub fn f64(name: String, shape: Vec<usize>, data: &[f64]) -> Self {
         Self { name, dtype: Dtype::F64, shape, bytes: data.iter().flat_map(|x| x.to_le_bytes()).collect() }
     }
 }
 
 /// Blobs for every tensor of `layout` over `data`, names prefixed with `prefix`.
-pub(crate) fn layout_blobs(layout: &ParamLayout, data: &[f32], prefix: &str) -> Vec<Blob> {
+pub fn layout_blobs(layout: &ParamLayout, data: &[f32], prefix: &str) -> Vec<Blob> {
     layout
         .specs()
         .iter()
@@ -136,47 +142,49 @@ pub(crate) fn layout_blobs(layout: &ParamLayout, data: &[f32], prefix: &str) -> 
 }
 
 /// Serialises blobs (and string metadata) as safetensors bytes.
-pub(crate) fn serialize(blobs: &[Blob], metadata: HashMap<String, String>) -> Result<Vec<u8>, LearnerError> {
+pub fn serialize(blobs: &[Blob], metadata: HashMap<String, String>) -> Result<Vec<u8>, PolicyError> {
     let views = blobs
         .iter()
         .map(|b| {
             TensorView::new(b.dtype, b.shape.clone(), &b.bytes)
                 .map(|v| (b.name.clone(), v))
-                .map_err(|e| LearnerError::Safetensors { what: b.name.clone(), reason: e.to_string() })
+                .map_err(|e| PolicyError::Safetensors { what: b.name.clone(), reason: e.to_string() })
         })
         .collect::<Result<Vec<_>, _>>()?;
     safetensors::tensor::serialize(views, Some(metadata))
-        .map_err(|e| LearnerError::Safetensors { what: "serialise".into(), reason: e.to_string() })
+        .map_err(|e| PolicyError::Safetensors { what: "serialise".into(), reason: e.to_string() })
 }
 
 /// Decoded safetensors bytes with typed, shape-checked reads.
-pub(crate) struct Reader<'a> {
+pub struct Reader<'a> {
     st: SafeTensors<'a>,
+    /// The file's string metadata.
     pub metadata: HashMap<String, String>,
 }
 
 impl<'a> Reader<'a> {
-    pub fn new(bytes: &'a [u8]) -> Result<Self, LearnerError> {
-        let bad = |reason: String| LearnerError::Safetensors { what: "header".into(), reason };
+    /// Decodes `bytes`; refuses what is not safetensors.
+    pub fn new(bytes: &'a [u8]) -> Result<Self, PolicyError> {
+        let bad = |reason: String| PolicyError::Safetensors { what: "header".into(), reason };
         let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| bad(e.to_string()))?;
         let metadata = meta.metadata().clone().unwrap_or_default();
         let st = SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
         Ok(Self { st, metadata })
     }
 
-    fn view(&self, name: &str, dtype: Dtype, shape: &[usize]) -> Result<TensorView<'a>, LearnerError> {
-        let view = self.st.tensor(name).map_err(|e| LearnerError::Safetensors {
+    fn view(&self, name: &str, dtype: Dtype, shape: &[usize]) -> Result<TensorView<'a>, PolicyError> {
+        let view = self.st.tensor(name).map_err(|e| PolicyError::Safetensors {
             what: format!("tensor {name:?}"),
             reason: e.to_string(),
         })?;
         if view.dtype() != dtype {
-            return Err(LearnerError::Safetensors {
+            return Err(PolicyError::Safetensors {
                 what: format!("tensor {name:?}"),
                 reason: format!("dtype {:?}, expected {dtype:?}", view.dtype()),
             });
         }
         if view.shape() != shape {
-            return Err(LearnerError::shape(
+            return Err(PolicyError::shape(
                 format!("tensor {name:?}"),
                 format!("{shape:?}"),
                 format!("{:?}", view.shape()),
@@ -186,7 +194,7 @@ impl<'a> Reader<'a> {
     }
 
     /// Reads `name` (F32, `shape`) into `out`.
-    pub fn f32_into(&self, name: &str, shape: &[usize], out: &mut [f32]) -> Result<(), LearnerError> {
+    pub fn f32_into(&self, name: &str, shape: &[usize], out: &mut [f32]) -> Result<(), PolicyError> {
         let view = self.view(name, Dtype::F32, shape)?;
         for (o, b) in out.iter_mut().zip(view.data().chunks_exact(4)) {
             *o = f32::from_le_bytes(b.try_into().expect("4 bytes"));
@@ -195,7 +203,7 @@ impl<'a> Reader<'a> {
     }
 
     /// Reads `name` (F64, `shape`).
-    pub fn f64(&self, name: &str, shape: &[usize]) -> Result<Vec<f64>, LearnerError> {
+    pub fn f64(&self, name: &str, shape: &[usize]) -> Result<Vec<f64>, PolicyError> {
         let view = self.view(name, Dtype::F64, shape)?;
         Ok(view.data().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect())
     }
@@ -206,7 +214,7 @@ impl<'a> Reader<'a> {
         layout: &ParamLayout,
         data: &mut [f32],
         prefix: &str,
-    ) -> Result<(), LearnerError> {
+    ) -> Result<(), PolicyError> {
         for s in layout.specs() {
             self.f32_into(&format!("{prefix}{}", s.name), &s.shape, &mut data[s.range()])?;
         }
@@ -214,8 +222,8 @@ impl<'a> Reader<'a> {
     }
 
     /// A metadata entry parsed as `T`.
-    pub fn meta<T: std::str::FromStr>(&self, key: &str) -> Result<T, LearnerError> {
-        self.metadata.get(key).and_then(|v| v.parse().ok()).ok_or_else(|| LearnerError::Safetensors {
+    pub fn meta<T: std::str::FromStr>(&self, key: &str) -> Result<T, PolicyError> {
+        self.metadata.get(key).and_then(|v| v.parse().ok()).ok_or_else(|| PolicyError::Safetensors {
             what: format!("metadata {key:?}"),
             reason: "missing or unparsable".into(),
         })

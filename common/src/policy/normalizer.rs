@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::LearnerError;
+use super::PolicyError;
 
 /// Per-feature running mean and variance, merged batch by batch (Chan et al.'s parallel form of
 /// Welford's update) in f64 so millions of samples do not lose precision.
@@ -50,18 +50,18 @@ impl Normalizer {
     }
 
     /// Rebuilds statistics from stored parts (a checkpoint).
-    pub fn from_parts(mean: Vec<f64>, var: Vec<f64>, count: f64, clip: f32) -> Result<Self, LearnerError> {
+    pub fn from_parts(mean: Vec<f64>, var: Vec<f64>, count: f64, clip: f32) -> Result<Self, PolicyError> {
         if mean.len() != var.len() {
-            return Err(LearnerError::shape("normalizer variance", mean.len(), var.len()));
+            return Err(PolicyError::shape("normalizer variance", mean.len(), var.len()));
         }
         Ok(Self { mean, var, count, clip })
     }
 
     /// Merges the rows of `batch` (`[rows, dim]`, row-major) into the statistics.
-    pub fn update(&mut self, batch: &[f32]) -> Result<(), LearnerError> {
+    pub fn update(&mut self, batch: &[f32]) -> Result<(), PolicyError> {
         let dim = self.dim();
         if dim == 0 || !batch.len().is_multiple_of(dim) {
-            return Err(LearnerError::shape("normalizer batch", format!("a multiple of {dim}"), batch.len()));
+            return Err(PolicyError::shape("normalizer batch", format!("a multiple of {dim}"), batch.len()));
         }
         let rows = (batch.len() / dim) as f64;
         if rows == 0.0 {

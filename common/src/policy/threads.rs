@@ -5,7 +5,7 @@
 //! (5.9 s instead of 1.06 s). Flush-to-zero and denormals-are-zero are per-thread MXCSR bits, so
 //! they are set on the calling thread and on every worker when it starts.
 
-use crate::LearnerError;
+use super::PolicyError;
 
 /// Sets flush-to-zero and denormals-are-zero on the current thread (a no-op off x86-64).
 pub fn flush_denormals() {
@@ -28,14 +28,14 @@ pub fn flush_denormals() {
 ///
 /// Run the update inside `pool.install(..)`: the matrix products (gemm) and the per-network
 /// fork/join then use these workers.
-pub fn math_pool(threads: usize) -> Result<rayon::ThreadPool, LearnerError> {
+pub fn math_pool(threads: usize) -> Result<rayon::ThreadPool, PolicyError> {
     flush_denormals();
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("learner-math-{i}"))
         .start_handler(|_| flush_denormals())
         .build()
-        .map_err(|e| LearnerError::ThreadPool(e.to_string()))
+        .map_err(|e| PolicyError::ThreadPool(e.to_string()))
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::LearnerError;
+use super::PolicyError;
 
 /// The names [`PpoConfig::preset`] accepts.
 pub const PRESETS: [&str; 3] = ["paper", "cpu", "smoke"];
@@ -181,12 +181,12 @@ impl PpoConfig {
     }
 
     /// The preset called `name` (one of [`PRESETS`]).
-    pub fn preset(name: &str) -> Result<Self, LearnerError> {
+    pub fn preset(name: &str) -> Result<Self, PolicyError> {
         match name {
             "paper" => Ok(Self::paper()),
             "cpu" => Ok(Self::cpu()),
             "smoke" => Ok(Self::smoke()),
-            _ => Err(LearnerError::UnknownPreset(name.to_owned())),
+            _ => Err(PolicyError::UnknownPreset(name.to_owned())),
         }
     }
 
@@ -234,7 +234,7 @@ mod tests {
             assert_eq!(back.hash(), c.hash());
         }
         assert_ne!(PpoConfig::cpu().hash(), PpoConfig::paper().hash());
-        assert!(matches!(PpoConfig::preset("huge"), Err(LearnerError::UnknownPreset(_))));
+        assert!(matches!(PpoConfig::preset("huge"), Err(PolicyError::UnknownPreset(_))));
         // A partial JSON fills in the defaults; a misspelt field is refused.
         let c: PpoConfig = serde_json::from_str(r#"{"epochs": 3}"#).unwrap();
         assert_eq!((c.epochs, c.gamma), (3, 0.96));

@@ -26,10 +26,10 @@ use gemm::Parallelism;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::mlp::{Mlp, MlpCache};
-use crate::normalizer::Normalizer;
-use crate::params::{Blob, ParamLayout, Reader, layout_blobs, normal, orthogonal, serialize};
-use crate::{LearnerError, PpoConfig};
+use super::mlp::{Mlp, MlpCache};
+use super::normalizer::Normalizer;
+use super::params::{Blob, ParamLayout, Reader, layout_blobs, normal, orthogonal, serialize};
+use super::{PolicyError, PpoConfig};
 
 /// The `format` metadata of weights files.
 pub const WEIGHTS_FORMAT: &str = "unidex-actor-critic/1";
@@ -86,7 +86,7 @@ pub struct ActorCritic {
 }
 
 /// ln(2π) / 2.
-pub(crate) const HALF_LN_TAU: f32 = 0.918_938_5;
+pub const HALF_LN_TAU: f32 = 0.918_938_5;
 
 impl ActorCritic {
     /// Networks sized by `cfg.net` and `dims`, initialised like the reference (orthogonal, gain
@@ -173,28 +173,33 @@ impl ActorCritic {
         &self.normalizer
     }
 
-    pub(crate) fn normalizer_mut(&mut self) -> &mut Normalizer {
+    /// The observation statistics, for the learner to merge a batch into.
+    pub fn normalizer_mut(&mut self) -> &mut Normalizer {
         &mut self.normalizer
     }
 
-    pub(crate) fn params_mut(&mut self) -> &mut [f32] {
+    /// The flat parameter buffer, for the learner's optimiser step.
+    pub fn params_mut(&mut self) -> &mut [f32] {
         &mut self.params
     }
 
-    pub(crate) fn actor(&self) -> &Mlp {
+    /// The actor MLP (its layout in the flat buffer; the learner runs its backward).
+    pub fn actor(&self) -> &Mlp {
         &self.actor
     }
 
-    pub(crate) fn critic(&self) -> &Mlp {
+    /// The critic MLP.
+    pub fn critic(&self) -> &Mlp {
         &self.critic
     }
 
-    pub(crate) fn pointnet(&self) -> Option<&Mlp> {
+    /// The per-point PointNet MLP, if the policy sees an object cloud.
+    pub fn pointnet(&self) -> Option<&Mlp> {
         self.pointnet.as_ref()
     }
 
     /// Offset of `log_std` in the flat buffer.
-    pub(crate) fn log_std_offset(&self) -> usize {
+    pub fn log_std_offset(&self) -> usize {
         self.log_std
     }
 
@@ -206,11 +211,11 @@ impl ActorCritic {
 
     /// PointNet features of object clouds (`[objects, cloud_points, 3]`, object frame):
     /// `[objects, feature]`. Compute once per object and weights version.
-    pub fn object_features(&self, clouds: &[f32]) -> Result<Vec<f32>, LearnerError> {
+    pub fn object_features(&self, clouds: &[f32]) -> Result<Vec<f32>, PolicyError> {
         let Some(net) = &self.pointnet else { return Ok(Vec::new()) };
         let per = self.cloud_points * 3;
         if !clouds.len().is_multiple_of(per) {
-            return Err(LearnerError::shape(
+            return Err(PolicyError::shape(
                 "object clouds",
                 format!("[objects, {}, 3]", self.cloud_points),
                 clouds.len(),
@@ -226,7 +231,7 @@ impl ActorCritic {
 
     /// One cloud through the per-point MLP and the max-pool: the feature and, per channel, the
     /// point that won (the max-pool's backward routes the gradient there).
-    pub(crate) fn pointnet_forward(
+    pub fn pointnet_forward(
         &self,
         cloud: &[f32],
         cache: &mut MlpCache,
@@ -249,28 +254,20 @@ impl ActorCritic {
     }
 
     /// Network inputs `[rows, state + feature]`: normalised state, then the row's object feature.
-    pub(crate) fn inputs_into(
-        &self,
-        obs: &Observations<'_>,
-        x: &mut Vec<f32>,
-    ) -> Result<usize, LearnerError> {
+    pub fn inputs_into(&self, obs: &Observations<'_>, x: &mut Vec<f32>) -> Result<usize, PolicyError> {
         let (s, f) = (self.dims.state, self.feature_dim());
         let rows = obs.object.len();
         if obs.states.len() != rows * s {
-            return Err(LearnerError::shape("states", format!("[{rows}, {s}]"), obs.states.len()));
+            return Err(PolicyError::shape("states", format!("[{rows}, {s}]"), obs.states.len()));
         }
         if !obs.features.len().is_multiple_of(f.max(1)) || (f > 0 && obs.features.is_empty()) {
-            return Err(LearnerError::shape(
-                "object features",
-                format!("[objects, {f}]"),
-                obs.features.len(),
-            ));
+            return Err(PolicyError::shape("object features", format!("[objects, {f}]"), obs.features.len()));
         }
         let objects = obs.features.len().checked_div(f).unwrap_or(0);
         if f > 0
             && let Some(bad) = obs.object.iter().find(|&&o| o as usize >= objects)
         {
-            return Err(LearnerError::shape("object index", format!("< {objects}"), bad));
+            return Err(PolicyError::shape("object index", format!("< {objects}"), bad));
         }
         let mut norm = vec![0.0; obs.states.len()];
         self.normalizer.normalize_into(obs.states, &mut norm);
@@ -284,7 +281,7 @@ impl ActorCritic {
     }
 
     /// Samples actions for `obs` and evaluates them (an actor's step).
-    pub fn act(&self, obs: &Observations<'_>, rng: &mut impl Rng) -> Result<Act, LearnerError> {
+    pub fn act(&self, obs: &Observations<'_>, rng: &mut impl Rng) -> Result<Act, PolicyError> {
         let mut x = Vec::new();
         let rows = self.inputs_into(obs, &mut x)?;
         let mut cache = MlpCache::default();
@@ -302,11 +299,11 @@ impl ActorCritic {
     }
 
     /// Log-probabilities of `actions` (`[rows, action]`, unclipped) under the policy at `obs`.
-    pub fn log_probs(&self, obs: &Observations<'_>, actions: &[f32]) -> Result<Vec<f32>, LearnerError> {
+    pub fn log_probs(&self, obs: &Observations<'_>, actions: &[f32]) -> Result<Vec<f32>, PolicyError> {
         let mut x = Vec::new();
         let rows = self.inputs_into(obs, &mut x)?;
         if actions.len() != rows * self.dims.action {
-            return Err(LearnerError::shape(
+            return Err(PolicyError::shape(
                 "actions",
                 format!("[{rows}, {}]", self.dims.action),
                 actions.len(),
@@ -334,7 +331,7 @@ impl ActorCritic {
     }
 
     /// Critic values of `obs` (e.g. the bootstrap values at a chunk's end).
-    pub fn values(&self, obs: &Observations<'_>) -> Result<Vec<f32>, LearnerError> {
+    pub fn values(&self, obs: &Observations<'_>) -> Result<Vec<f32>, PolicyError> {
         let mut x = Vec::new();
         let rows = self.inputs_into(obs, &mut x)?;
         Ok(self.values_of(&x, rows))
@@ -347,7 +344,7 @@ impl ActorCritic {
     }
 
     /// The weights and observation statistics as safetensors bytes (names in the module docs).
-    pub fn to_safetensors(&self) -> Result<Vec<u8>, LearnerError> {
+    pub fn to_safetensors(&self) -> Result<Vec<u8>, PolicyError> {
         let mut blobs = layout_blobs(&self.layout, &self.params, "");
         let (mean, var) = self.normalizer.stats();
         blobs.push(Blob::f64("obs_norm.mean".into(), vec![mean.len()], mean));
@@ -367,11 +364,11 @@ impl ActorCritic {
     /// Replaces the weights and statistics with those in `bytes` (from [`Self::to_safetensors`]
     /// of a network of the same sizes). Nothing changes unless every tensor is present, of the
     /// right shape and finite.
-    pub fn load_safetensors(&mut self, bytes: &[u8]) -> Result<(), LearnerError> {
+    pub fn load_safetensors(&mut self, bytes: &[u8]) -> Result<(), PolicyError> {
         let r = Reader::new(bytes)?;
         let format: String = r.meta("format")?;
         if format != WEIGHTS_FORMAT {
-            return Err(LearnerError::Safetensors {
+            return Err(PolicyError::Safetensors {
                 what: "metadata \"format\"".into(),
                 reason: format!("{format:?}, expected {WEIGHTS_FORMAT:?}"),
             });
@@ -381,7 +378,7 @@ impl ActorCritic {
         if let Some(spec) =
             self.layout.specs().iter().find(|s| params[s.range()].iter().any(|x| !x.is_finite()))
         {
-            return Err(LearnerError::Safetensors {
+            return Err(PolicyError::Safetensors {
                 what: format!("tensor {:?}", spec.name),
                 reason: "non-finite value".into(),
             });
@@ -460,9 +457,9 @@ mod tests {
         let bytes = ActorCritic::new(&cfg, dims, 1).to_safetensors().unwrap();
         let mut other = ActorCritic::new(&cfg, PolicyDims { state: 6, action: 3 }, 1);
         let before = other.params().to_vec();
-        assert!(matches!(other.load_safetensors(&bytes), Err(LearnerError::Shape { .. })));
+        assert!(matches!(other.load_safetensors(&bytes), Err(PolicyError::Shape { .. })));
         assert_eq!(other.params(), before);
-        assert!(matches!(other.load_safetensors(b"not safetensors"), Err(LearnerError::Safetensors { .. })));
+        assert!(matches!(other.load_safetensors(b"not safetensors"), Err(PolicyError::Safetensors { .. })));
     }
 
     #[test]

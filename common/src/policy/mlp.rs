@@ -4,10 +4,10 @@
 
 use gemm::Parallelism;
 
-use crate::kernels::{
+use super::kernels::{
     col_sums, elu_backward, elu_forward, fill_rows, grad_input, grad_weight, linear_forward,
 };
-use crate::params::ParamLayout;
+use super::params::ParamLayout;
 
 /// Layer `l`'s place in the block: weight `[out, in]` at `w`, bias `[out]` at `b`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -7,6 +7,7 @@
 //!   contact/keypoint data and the analytic hand SDF.
 //! - [`objects`]: the object library — procedural categories, mesh import, canonicalisation,
 //!   convex decomposition, surface point clouds, splits and manifests.
+//! - [`atomic_file`]: files written whole or not at all (temporary file, sync, rename).
 //! - [`glam_bridge`]: the one place where nalgebra values meet parry/rapier's glam types.
 //! - [`env`]: what the grasping environment means: observation layout, reward, goals.
 //! - [`metrics`]: the grasp metrics of §C.3.1 — Q1 (the ε-metric), object and table
@@ -17,6 +18,7 @@
 //! - [`record`]: recordings — the MCAP channels of rollouts and runs, written and read back.
 #![deny(missing_docs)]
 
+pub mod atomic_file;
 pub mod env;
 pub mod glam_bridge;
 pub mod hand;

@@ -25,11 +25,12 @@
 //! file.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
+
+use unidex_common::atomic_file::{is_temporary, write_atomically};
 
 use crate::error::ProposerError;
 
@@ -51,9 +52,6 @@ pub const TENSORS: [&str; 9] = [
 
 /// The name of a dataset directory's manifest.
 pub const MANIFEST: &str = "manifest.json";
-
-/// The ending of temporary files written before the rename: a file with it is unfinished.
-const TEMP_SUFFIX: &str = ".tmp";
 
 /// One stored grasp.
 #[derive(Clone, Debug, PartialEq)]
@@ -270,7 +268,8 @@ impl ObjectGrasps {
 
     /// Writes the file atomically to `path` (its directory created if needed).
     pub fn write(&self, path: &Path) -> Result<(), ProposerError> {
-        write_atomically(path, &self.to_bytes().map_err(|e| e.with_path(path))?)
+        let bytes = self.to_bytes().map_err(|e| e.with_path(path))?;
+        write_atomically(path, &bytes).map_err(|e| ProposerError::from(e).with_path(path))
     }
 
     /// Reads the file at `path`; any problem is an error naming it.
@@ -285,7 +284,7 @@ impl DatasetManifest {
     pub fn write(&self, dir: &Path) -> Result<(), ProposerError> {
         let path = dir.join(MANIFEST);
         let text = serde_json::to_vec_pretty(self).map_err(|e| bad(e).with_path(&path))?;
-        write_atomically(&path, &text)
+        write_atomically(&path, &text).map_err(|e| ProposerError::from(e).with_path(&path))
     }
 
     /// Reads `dir/manifest.json`; any problem is an error naming it.
@@ -307,33 +306,12 @@ pub fn remove_stale_temp_files(dir: &Path) -> Result<Vec<PathBuf>, ProposerError
     let mut removed = Vec::new();
     for entry in entries {
         let path = entry.map_err(|e| ProposerError::from(e).with_path(dir))?.path();
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-        if name.starts_with('.') && name.ends_with(TEMP_SUFFIX) && path.is_file() {
+        if is_temporary(&path) && path.is_file() {
             std::fs::remove_file(&path).map_err(|e| ProposerError::from(e).with_path(&path))?;
             removed.push(path);
         }
     }
     Ok(removed)
-}
-
-/// Writes `bytes` to `path` whole or not at all: into `.{name}.XXXXXX.tmp` beside it, synced,
-/// then renamed over it.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), ProposerError> {
-    let write = || -> std::io::Result<()> {
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        std::fs::create_dir_all(dir)?;
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("grasps");
-        let mut tmp =
-            tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(TEMP_SUFFIX).tempfile_in(dir)?;
-        tmp.write_all(bytes)?;
-        tmp.as_file().sync_all()?;
-        tmp.persist(path).map_err(|e| e.error)?;
-        Ok(())
-    };
-    write().map_err(|e| ProposerError::from(e).with_path(path))
 }
 
 fn bad(e: impl std::fmt::Display) -> ProposerError {

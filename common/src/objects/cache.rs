@@ -9,11 +9,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::atomic::write_atomically;
 use super::check::check;
 use super::decompose::{DecompositionParams, decompose};
 use super::error::{ObjectError, Result};
 use super::mesh::Mesh;
+use crate::atomic_file::write_atomically;
 
 /// Bumped whenever the decomposition code changes its output, so old entries stop matching.
 const CACHE_FORMAT: u32 = 1;
@@ -111,7 +111,8 @@ impl DecompositionCache {
         };
         let pieces = decompose(mesh, params)?;
         let entry = Entry { format: CACHE_FORMAT, key, params: params.clone(), pieces };
-        write_atomically(&path, &serde_json::to_vec(&entry).map_err(ObjectError::Json)?)?;
+        let json = serde_json::to_vec(&entry).map_err(ObjectError::Json)?;
+        write_atomically(&path, &json).map_err(|e| ObjectError::Io(e).with_path(&path))?;
         Ok((entry.pieces, status))
     }
 }

@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::atomic::write_atomically;
 use super::canonical::SCALES;
 use super::error::{ObjectError, Result};
 use super::procedural::{Category, procedural_id};
 use super::split::{Split, SplitParams, assign_splits};
+use crate::atomic_file::write_atomically;
 
 /// The manifest format this build reads and writes.
 pub const MANIFEST_VERSION: u32 = 1;
@@ -136,7 +136,7 @@ impl Manifest {
             }
         }
         let json = serde_json::to_vec_pretty(&out).map_err(|e| ObjectError::Json(e).with_path(path))?;
-        write_atomically(path, &json)
+        write_atomically(path, &json).map_err(|e| ObjectError::Io(e).with_path(path))
     }
 
     /// The entry with id `id`.

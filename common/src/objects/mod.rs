@@ -22,7 +22,6 @@
 //! | `manifest.rs` | [`Manifest`], [`bundled_set`] |
 //! | `prepare.rs` | entry → scaled mesh, pieces, cloud; [`ObjectParams`] |
 //! | `error.rs` | [`ObjectError`] |
-//! | `atomic.rs` | whole-or-nothing file writes |
 //!
 //! ```
 //! use unidex_common::objects::{Category, canonicalize, SCALES};
@@ -33,7 +32,6 @@
 //! # Ok::<(), unidex_common::objects::ObjectError>(())
 //! ```
 
-mod atomic;
 mod cache;
 mod canonical;
 mod check;

@@ -6,14 +6,14 @@
 //! the DejaVu Sans font bundled in `deploy/assets/fonts/`, so drawing needs no system font
 //! library (fontconfig, freetype) at build or run time.
 
-use std::io::Write;
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{Context, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use unidex_common::atomic_file::write_atomically;
 use unidex_common::msg::Metrics;
 
 /// The PNG's size in pixels: wide enough for two hours of updates to stay legible, tall enough
@@ -447,12 +447,8 @@ fn fixed(v: f64, places: usize) -> String {
     if s.bytes().all(|b| matches!(b, b'-' | b'0' | b'.')) { s.trim_start_matches('-').to_owned() } else { s }
 }
 
-/// Encodes `rgb` as a PNG into a temporary file beside `out`, then renames it over `out`: a
-/// reader never sees half a file, and a failure removes the temporary one.
+/// Encodes `rgb` as a PNG and writes it over `out` whole or not at all.
 fn write_png(out: &Path, rgb: &[u8]) -> anyhow::Result<()> {
-    let name = out.file_name().with_context(|| format!("{} names no file", out.display()))?;
-    // The process id keeps two plots of the same file from writing one temporary file.
-    let tmp: PathBuf = out.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
     // Encoded in memory first (a few hundred kB): the file then gets one write.
     let mut bytes = Vec::new();
     let mut encoder = png::Encoder::new(&mut bytes, WIDTH, HEIGHT);
@@ -461,17 +457,7 @@ fn write_png(out: &Path, rgb: &[u8]) -> anyhow::Result<()> {
     let mut writer = encoder.write_header()?;
     writer.write_image_data(rgb)?;
     writer.finish()?;
-    let written = (|| -> anyhow::Result<()> {
-        let mut file = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        file.write_all(&bytes).with_context(|| format!("writing {}", tmp.display()))?;
-        // On disk before the rename, so a crash cannot leave `out` naming an empty file.
-        file.sync_all().with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, out).with_context(|| format!("renaming {} to {}", tmp.display(), out.display()))
-    })();
-    if written.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    written
+    write_atomically(out, &bytes).with_context(|| format!("writing {}", out.display()))
 }
 
 #[cfg(test)]

@@ -122,14 +122,15 @@ impl Envelope {
             })
             .collect::<Result<Vec<_>, _>>()?;
         let meta: HashMap<String, String> = self.meta.into_iter().collect();
-        safetensors::serialize(views, Some(meta)).map_err(|e| MsgError::Undecodable(e.to_string()))
+        safetensors::serialize(views, Some(meta))
+            .map_err(|e| MsgError::Undecodable(format!("safetensors: {e}")))
     }
 
     /// Opens `bytes` as a message of `schema`: refuses anything that is not safetensors, of
     /// another schema, or of another schema version.
     pub fn open<'a>(bytes: &'a [u8], schema: &'static str) -> Result<Opened<'a>, MsgError> {
-        let (_, header) =
-            SafeTensors::read_metadata(bytes).map_err(|e| MsgError::Undecodable(e.to_string()))?;
+        let (_, header) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| MsgError::Undecodable(format!("safetensors: {e}")))?;
         let meta = header.metadata().clone().unwrap_or_default();
         let found = meta.get("schema").cloned().unwrap_or_default();
         if found != schema {
@@ -139,7 +140,8 @@ impl Envelope {
         if version != SCHEMA_VERSION.to_string() {
             return Err(MsgError::Version { schema, found: version, expected: SCHEMA_VERSION });
         }
-        let tensors = SafeTensors::deserialize(bytes).map_err(|e| MsgError::Undecodable(e.to_string()))?;
+        let tensors = SafeTensors::deserialize(bytes)
+            .map_err(|e| MsgError::Undecodable(format!("safetensors: {e}")))?;
         Ok(Opened { schema, meta, tensors })
     }
 }

@@ -5,8 +5,9 @@ use thiserror::Error;
 /// Why a message could not be read (or written). Each variant names what was wrong.
 #[derive(Debug, Error)]
 pub enum MsgError {
-    /// The bytes are not a safetensors file (or its header is corrupt).
-    #[error("not a unidex message (safetensors): {0}")]
+    /// The bytes do not decode: not a safetensors file (or its header is corrupt), or, for
+    /// metrics, not JSON. The text says which and why.
+    #[error("not a unidex message: {0}")]
     Undecodable(String),
     /// A well-formed message of another kind.
     #[error("expected a {expected} message, got schema {found:?}")]

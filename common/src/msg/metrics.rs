@@ -79,7 +79,8 @@ impl Metrics {
             schema: Option<String>,
             schema_version: Option<u32>,
         }
-        let head: Head = serde_json::from_slice(bytes).map_err(|e| MsgError::Undecodable(e.to_string()))?;
+        let head: Head =
+            serde_json::from_slice(bytes).map_err(|e| MsgError::Undecodable(format!("JSON: {e}")))?;
         let found = head.schema.unwrap_or_default();
         if found != SCHEMA {
             return Err(MsgError::Foreign { expected: SCHEMA, found });

@@ -26,9 +26,10 @@ pub struct WeightsMsg {
 impl WeightsMsg {
     /// The message bytes.
     pub fn encode(&self) -> Result<Vec<u8>, MsgError> {
-        let st = SafeTensors::deserialize(&self.tensors).map_err(|e| MsgError::Undecodable(e.to_string()))?;
-        let (_, header) =
-            SafeTensors::read_metadata(&self.tensors).map_err(|e| MsgError::Undecodable(e.to_string()))?;
+        let st = SafeTensors::deserialize(&self.tensors)
+            .map_err(|e| MsgError::Undecodable(format!("safetensors: {e}")))?;
+        let (_, header) = SafeTensors::read_metadata(&self.tensors)
+            .map_err(|e| MsgError::Undecodable(format!("safetensors: {e}")))?;
         let mut envelope = Envelope::new(SCHEMA);
         // The network's own metadata (its format tag) stays, so the message loads as it is.
         for (k, v) in header.metadata().iter().flatten() {

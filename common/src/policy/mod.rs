@@ -12,7 +12,7 @@
 //!
 //! The networks' forward and backward are written out by hand over `gemm` (`mlp` and its
 //! kernels): candle 0.11's autograd took 3–5× longer than PyTorch for the paper's update
-//! (BENCHMARKS.md), and the tests check the hand-written gradients against candle's.
+//! (BENCHMARKS.md), and the learner's tests check the hand-written gradients against candle's.
 
 pub mod actor_critic;
 mod error;

@@ -194,7 +194,7 @@ fn the_scripted_grasp_lifts_boxes_and_cylinders() {
     let params = EnvParams::default();
     let envs = 4;
     let mut env = VecEnv::new(envs, Arc::clone(&hand), pool, params.clone()).unwrap();
-    let mut policy = ScriptedGrasp::new(&hand, &params.sim, params.lift_height, envs);
+    let mut policy = ScriptedGrasp::new(&hand, &params, envs);
     let (a_len, o_len) = (hand.action_len(), hand.layout.len());
     let mut actions = vec![0.0; envs * a_len];
     for _ in 0..params.episode_steps {

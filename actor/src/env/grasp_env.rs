@@ -244,7 +244,7 @@ impl GraspEnv {
         // The previous action of the first step is the one that holds the hand as placed (root
         // still, fingers at their start angles): what smoothing blends the first action with.
         let mut hold = vec![0.0; self.hand.action_len()];
-        self.hand.finger_actions(start_joints, &mut hold[6..]);
+        self.params.finger_actions.actions(&self.hand, start_joints, &goal.joints, &mut hold[6..]);
         let origin =
             EpisodeOrigin { stream: self.stream, rng_word_pos, episode: self.resets, object_index: index };
         self.resets += 1;
@@ -295,7 +295,8 @@ impl GraspEnv {
         // being driven down through it.
         let down_blocked = self.state.root.translation.z <= self.params.min_root_height && t.z < 0.0;
         let root = [t.x, t.y, if down_blocked { 0.0 } else { t.z }, r.x, r.y, r.z];
-        hand.finger_targets(&a[6..], &mut self.scratch.fingers);
+        let goal = self.episode.goal.as_ref().ok_or(EnvError::NotReset)?;
+        self.params.finger_actions.targets(&hand, &a[6..], &goal.joints, &mut self.scratch.fingers);
         let failed = match world.step(&root, &self.scratch.fingers) {
             Ok(()) => false,
             Err(SimError::NonFiniteState { bodies }) => {

@@ -21,6 +21,11 @@ pub struct HandSetup {
     pub layout: ObsLayout,
     /// Range (rad) of each finger actuator's joint, in actuator order.
     pub finger_ranges: Vec<(f32, f32)>,
+    /// The direction each finger actuator's joint closes in: ±1 for a flexion joint, one that
+    /// bends one way only (a limit at 0) through at least a radian, 0 for the others. On the
+    /// ShadowHand: +1 for the fingers' J2 and J1 (J0 follows J1) and THJ3, −1 for THJ0; 0 for
+    /// the abduction and rotation joints and the little finger's metacarpal.
+    pub flexion: Vec<f32>,
 }
 
 impl HandSetup {
@@ -37,13 +42,29 @@ impl HandSetup {
             return Err(EnvError::NoFingertips);
         }
         let actuation = Actuation::new(&model);
-        let finger_ranges = actuation
+        let finger_ranges: Vec<(f32, f32)> = actuation
             .finger_joints()
             .iter()
             .map(|&j| (model.joints[j].lower as f32, model.joints[j].upper as f32))
             .collect();
+        let flexion = finger_ranges
+            .iter()
+            .map(|&(lo, hi)| match (lo.abs() < 1e-6 && hi >= 1.0, hi.abs() < 1e-6 && lo <= -1.0) {
+                (true, _) => 1.0,
+                (_, true) => -1.0,
+                _ => 0.0,
+            })
+            .collect();
         let layout = ObsLayout::new(model.dof(), actuation.len(), points.fingertips.len(), obs);
-        Ok(Self { kinematics: Kinematics::new(&model), actuation, points, layout, finger_ranges, model })
+        Ok(Self {
+            kinematics: Kinematics::new(&model),
+            actuation,
+            points,
+            layout,
+            finger_ranges,
+            flexion,
+            model,
+        })
     }
 
     /// Number of actuators (the action length).

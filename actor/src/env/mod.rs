@@ -5,6 +5,7 @@
 //! |---|---|
 //! | `params.rs` | [`EnvParams`]: the task's numbers |
 //! | `hand_setup.rs` | [`HandSetup`]: hand, actuation, kinematics, observation layout |
+//! | `finger_actions.rs` | [`FingerActions`]: finger actions → joint targets |
 //! | `object_pool.rs` | [`ObjectPool`]: the prepared objects resets draw from |
 //! | `canonical.rs` | [`YawFrame`]: state canonicalisation about z |
 //! | `grasp_env.rs` | [`GraspEnv`]: one environment's reset and step |
@@ -17,6 +18,7 @@
 
 mod canonical;
 mod error;
+mod finger_actions;
 mod grasp_env;
 mod hand_setup;
 mod object_pool;
@@ -26,6 +28,7 @@ mod vec_env;
 
 pub use canonical::YawFrame;
 pub use error::EnvError;
+pub use finger_actions::FingerActions;
 pub use grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};
 pub use hand_setup::HandSetup;
 pub use object_pool::ObjectPool;

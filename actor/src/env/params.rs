@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 use unidex_common::env::{Goal, ObsConfig, RewardParams};
 
-use super::EnvError;
+use super::{EnvError, FingerActions};
 use crate::sim::{SimParams, TopDownSqueeze};
 
 /// Parameters of the grasping environment (§B.2, §C.1). Lengths in metres.
@@ -48,6 +48,9 @@ pub struct EnvParams {
     /// follows position increments and passes every jolt to the grip. α = 1 (the default)
     /// applies actions as given. The observation's previous action is the applied one.
     pub action_smoothing: f32,
+    /// How finger actions become joint targets. Default [`FingerActions::Range`] (the
+    /// paper's).
+    pub finger_actions: FingerActions,
     /// One goal grasp for every episode (the hand root in the object's frame and the joint
     /// angles), e.g. one `unidex replay --goal-at` took from a recorded grasp; `null` (the
     /// default) builds [`EnvParams::default_goal`] per episode. A goal given to the
@@ -77,6 +80,7 @@ impl Default for EnvParams {
             hand_clearance: 0.1,
             start_at_goal: 0.0,
             action_smoothing: 1.0,
+            finger_actions: FingerActions::Range,
             goal: None,
             default_goal: DefaultGoal::default(),
             canonicalize: true,
@@ -109,7 +113,7 @@ impl EnvParams {
                 self.action_smoothing
             )));
         }
-        Ok(())
+        self.finger_actions.validate()
     }
 }
 
@@ -153,6 +157,7 @@ mod tests {
         assert_eq!((p.default_goal.reach_to_far_edge, p.default_goal.min_reach), (0.14, 0.06));
         assert_eq!(p.drop_rotation, None);
         assert_eq!(p.action_smoothing, 1.0);
+        assert_eq!(p.finger_actions, FingerActions::Range);
         p.validate().unwrap();
     }
 

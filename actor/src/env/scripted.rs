@@ -6,8 +6,10 @@
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use unidex_common::env::ObsField;
 
-use super::HandSetup;
-use crate::sim::SimParams;
+use super::{EnvParams, FingerActions, HandSetup};
+
+/// How far the script raises the hand per control step while lifting (m).
+const LIFT_PER_STEP: f32 = 0.004;
 
 /// The script's phases (control steps) and speeds, and per-env memory.
 #[derive(Clone, Debug)]
@@ -16,11 +18,13 @@ pub struct ScriptedGrasp {
     pub approach_steps: u32,
     /// Steps spent closing the fingers there.
     pub close_steps: u32,
-    /// Root z command while lifting (in [0, 1]).
+    /// Root z command while lifting (in [0, 1]). Default: 4 mm per control step (0.24 m/s)
+    /// at the simulator's root step, or full speed where that is slower.
     pub lift_command: f32,
     translation_step: f32,
     rotation_step: f32,
     lift_height: f32,
+    finger_actions: FingerActions,
     /// Per env: the object's height at the first step (its target is `lift_height` above).
     start_z: Vec<f32>,
     /// Joint angles of the open hand (all zero).
@@ -28,15 +32,16 @@ pub struct ScriptedGrasp {
 }
 
 impl ScriptedGrasp {
-    /// A script for `envs` environments of this hand and simulator.
-    pub fn new(hand: &HandSetup, sim: &SimParams, lift_height: f32, envs: usize) -> Self {
+    /// A script for `envs` environments of this hand with these parameters.
+    pub fn new(hand: &HandSetup, params: &EnvParams, envs: usize) -> Self {
         Self {
             approach_steps: 40,
             close_steps: 50,
-            lift_command: 0.4,
-            translation_step: sim.root_translation_step,
-            rotation_step: sim.root_rotation_step,
-            lift_height,
+            lift_command: (LIFT_PER_STEP / params.sim.root_translation_step).min(1.0),
+            translation_step: params.sim.root_translation_step,
+            rotation_step: params.sim.root_rotation_step,
+            lift_height: params.lift_height,
+            finger_actions: params.finger_actions.clone(),
             start_z: vec![0.0; envs],
             open: vec![0.0; hand.model.dof()],
         }
@@ -80,6 +85,10 @@ impl ScriptedGrasp {
             }
         }
         out[..6].copy_from_slice(&root);
-        hand.finger_actions(if closing { goal_joints } else { &self.open }, &mut out[6..]);
+        if closing {
+            self.finger_actions.hold(hand, goal_joints, &mut out[6..]);
+        } else {
+            self.finger_actions.actions(hand, &self.open, goal_joints, &mut out[6..]);
+        }
     }
 }

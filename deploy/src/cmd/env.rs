@@ -233,7 +233,7 @@ fn rollout(
     };
     let a_len = hand.action_len();
     let o_len = hand.layout.len();
-    let mut scripted = ScriptedGrasp::new(&hand, &params.sim, params.lift_height, envs);
+    let mut scripted = ScriptedGrasp::new(&hand, &params, envs);
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed);
     let mut actions = vec![0.0f32; envs * a_len];
     let mut done: Vec<EpisodeStats> = Vec::with_capacity(episodes);

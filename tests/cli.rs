@@ -237,6 +237,53 @@ fn train_runs_learner_and_actor_in_one_process() {
 }
 
 #[test]
+fn evaluation_environments_report_apart_and_a_checkpoint_rolls_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let params = dir.path().join("task.json");
+    std::fs::write(&params, r#"{"episode_steps": 8}"#).unwrap();
+    let ckpt = dir.path().join("ckpt");
+    let (params, ckpt) = (params.to_str().unwrap(), ckpt.to_str().unwrap());
+    let objects = ["--category", "box", "--scale", "0.10", "--max-objects", "1", "--params", params];
+    let mut args =
+        vec!["train", "--preset", "smoke", "--envs", "2", "--eval-envs", "3", "--max-updates", "3"];
+    args.extend(["--checkpoint-dir", ckpt, "--json"]);
+    args.extend(objects);
+    let out = unidex(&args);
+    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    let updates: Vec<Value> =
+        String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(updates.last().unwrap()["updates"], 3, "{updates:?}");
+    // An update is 64 samples: 4 chunks of 8 steps × 2 training environments, in which the 3
+    // evaluation environments finish 3 episodes of 8 steps per chunk; none of theirs is a sample.
+    for m in &updates {
+        assert_eq!((m["episodes"].as_u64(), m["eval_episodes"].as_u64()), (Some(8), Some(12)), "{m}");
+        let rate = m["eval_success_rate"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&rate), "{m}");
+    }
+    assert_eq!(updates.last().unwrap()["env_steps"], 3 * 64);
+
+    // The checkpoint acts again, by its mean or by samples, on the task it learned.
+    for stochastic in [false, true] {
+        let mut args = vec!["env", "rollout", "--policy", "checkpoint", "--checkpoint", ckpt];
+        args.extend(["--episodes", "2", "--envs", "2", "--json"]);
+        args.extend(objects);
+        if stochastic {
+            args.push("--stochastic");
+        }
+        let v = json(&args);
+        assert_eq!((v["policy"].as_str(), v["episodes"].as_u64()), (Some("checkpoint"), Some(2)), "{v}");
+        assert_eq!(v["stochastic"], stochastic, "{v}");
+        assert!((0.0..=1.0).contains(&v["success_rate"].as_f64().unwrap()), "{v}");
+    }
+    let missing = dir.path().join("nowhere");
+    let said =
+        failure(&["env", "rollout", "--policy", "checkpoint", "--checkpoint", missing.to_str().unwrap()]);
+    assert!(said.contains("nowhere") && said.contains("state.json"), "{said}");
+    let out = unidex(&["env", "rollout", "--policy", "checkpoint"]);
+    assert_eq!(out.status.code(), Some(2), "a checkpoint policy without --checkpoint is a usage error");
+}
+
+#[test]
 fn plot_draws_the_learning_curve_and_names_a_bad_line() {
     use unidex_common::msg::Metrics;
     let dir = tempfile::tempdir().unwrap();

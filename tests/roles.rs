@@ -287,6 +287,7 @@ fn intruder_chunk() -> RolloutChunk {
         truncated: vec![0],
         bootstrap: vec![0.0],
         episodes: vec![],
+        eval_episodes: vec![],
     }
 }
 

@@ -5,10 +5,12 @@
 //!
 //! - [`sim`]: the physics of one tabletop world (table, object, hand) on rapier.
 //! - [`env`]: the grasping task on top of it: episodes, observations, rewards, N in parallel.
+//! - [`act`]: a policy acting on the environments (observations split, features cached).
 //! - [`worker`]: the actor role over zenoh: weights in, rollout chunks out.
 //! - [`record`]: episodes into MCAP recordings, and recordings re-simulated bit for bit.
 #![deny(missing_docs)]
 
+pub mod act;
 pub mod env;
 pub mod record;
 pub mod sim;

@@ -3,7 +3,6 @@
 //! every `horizon` steps and takes newer weights between chunks. It keeps nothing on disk:
 //! kill it any time, start more any time.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -18,7 +17,8 @@ use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
-use crate::env::{EnvParams, HandSetup, ObjectPool, VecEnv};
+use crate::act::{self, FeatureCache, ObjectTable};
+use crate::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, VecEnv};
 use crate::record::{EnvRecorder, env_setup};
 
 /// How an actor runs.
@@ -28,6 +28,10 @@ pub struct WorkerConfig {
     pub id: String,
     /// Environments stepped in parallel.
     pub envs: usize,
+    /// Evaluation environments stepped beside them with the policy's mean action: their
+    /// episodes go to the learner as `eval_episodes` (its `eval_success_rate`), never into the
+    /// samples. They start every episode above the object (`start_at_goal` does not apply).
+    pub eval_envs: usize,
     /// The environments' parameters; the observation's cloud size is taken from the learner's
     /// configuration when the first weights arrive.
     pub env: EnvParams,
@@ -114,6 +118,10 @@ pub fn run(
         }
         None => None,
     };
+    let mut eval = match cfg.eval_envs {
+        0 => None,
+        k => Some(VecEnv::new(k, Arc::clone(&hand), Arc::clone(&pool), eval_params(&env_params))?),
+    };
     let mut acting =
         Acting { policy: ActorCritic::new(&ppo, dims, 0), version: 0, config_hash: String::new() };
     take(&mut acting, &first).context("the first weights do not fit this actor's environment")?;
@@ -142,8 +150,8 @@ pub fn run(
                 }
             }
         }
-        let chunk =
-            collect(&mut env, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng, recorder.as_mut())?;
+        let envs = Envs { train: &mut env, eval: eval.as_mut() };
+        let chunk = collect(envs, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng, recorder.as_mut())?;
         publisher.put(chunk.encode()?).wait().map_err(zerr)?;
         stats.chunks += 1;
     }
@@ -178,77 +186,36 @@ fn take(acting: &mut Acting, w: &WeightsMsg) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// PointNet features per object for the weights in use (the cloud is constant per object).
-#[derive(Default)]
-struct FeatureCache {
-    by_object: HashMap<String, Vec<f32>>,
+/// The parameters of an actor's evaluation environments: the task as given, every episode
+/// started above the object, their own seeds.
+fn eval_params(params: &EnvParams) -> EnvParams {
+    EnvParams { start_at_goal: 0.0, seed: params.seed ^ EVAL_SEED, ..params.clone() }
 }
 
-impl FeatureCache {
-    fn clear(&mut self) {
-        self.by_object.clear();
-    }
+/// Separates the evaluation environments' seeds from the training ones'.
+const EVAL_SEED: u64 = 0xe7a1_5eed;
 
-    fn get(&mut self, policy: &ActorCritic, object: &str, cloud: &[f32]) -> anyhow::Result<&[f32]> {
-        if !self.by_object.contains_key(object) {
-            let f = policy.object_features(cloud)?;
-            self.by_object.insert(object.to_owned(), f);
-        }
-        Ok(&self.by_object[object])
-    }
+/// The environments a chunk steps.
+struct Envs<'a> {
+    train: &'a mut VecEnv,
+    eval: Option<&'a mut VecEnv>,
 }
 
-/// The distinct objects a chunk has seen: their clouds and features, by chunk index.
-#[derive(Default)]
-struct ChunkObjects {
-    index: HashMap<String, u32>,
-    clouds: Vec<f32>,
-    features: Vec<f32>,
-}
-
-impl ChunkObjects {
-    fn index_of(
-        &mut self,
-        object: &str,
-        cloud: &[f32],
-        policy: &ActorCritic,
-        cache: &mut FeatureCache,
-    ) -> anyhow::Result<u32> {
-        if let Some(&k) = self.index.get(object) {
-            return Ok(k);
-        }
-        let k = self.index.len() as u32;
-        self.clouds.extend_from_slice(cloud);
-        self.features.extend_from_slice(cache.get(policy, object, cloud)?);
-        self.index.insert(object.to_owned(), k);
-        Ok(k)
+/// A finished episode as the learner reads it.
+fn summary(e: &EpisodeStats) -> EpisodeSummary {
+    EpisodeSummary {
+        episode_return: e.episode_return,
+        terms: e.terms.values(),
+        length: e.length,
+        success: e.success,
+        final_distance: e.final_distance,
     }
 }
 
-impl ChunkObjects {
-    /// The current observations split: their state parts appended to `states`, their clouds
-    /// registered; returns each environment's object index.
-    fn split(
-        &mut self,
-        env: &VecEnv,
-        state_len: usize,
-        policy: &ActorCritic,
-        cache: &mut FeatureCache,
-        states: &mut Vec<f32>,
-    ) -> anyhow::Result<Vec<u32>> {
-        let rows = env.observations().chunks_exact(env.hand().layout.len());
-        rows.enumerate()
-            .map(|(i, row)| {
-                states.extend_from_slice(&row[..state_len]);
-                self.index_of(env.env(i).object_id(), &row[state_len..], policy, cache)
-            })
-            .collect()
-    }
-}
-
-/// `horizon` steps of every environment with `acting`'s policy, as a chunk.
+/// `horizon` steps of every environment with `acting`'s policy, as a chunk; the evaluation
+/// environments step with its mean action and only their episodes enter the chunk.
 fn collect(
-    env: &mut VecEnv,
+    envs: Envs<'_>,
     acting: &Acting,
     cache: &mut FeatureCache,
     horizon: usize,
@@ -256,12 +223,13 @@ fn collect(
     rng: &mut ChaCha8Rng,
     mut recorder: Option<&mut EnvRecorder>,
 ) -> anyhow::Result<RolloutChunk> {
+    let Envs { train: env, mut eval } = envs;
     let n = env.len();
     let (layout_len, d, a) =
         (env.hand().layout.len(), env.hand().layout.state_len(), env.hand().action_len());
     let p = (layout_len - d) / 3;
     let policy = &acting.policy;
-    let mut objects = ChunkObjects::default();
+    let mut objects = ObjectTable::default();
     let mut c = RolloutChunk {
         actor: actor.to_owned(),
         policy_version: acting.version,
@@ -283,10 +251,11 @@ fn collect(
         truncated: Vec::with_capacity(horizon * n),
         bootstrap: vec![0.0; horizon * n],
         episodes: Vec::new(),
+        eval_episodes: Vec::new(),
     };
     let mut final_values: Vec<(usize, f32)> = Vec::new();
     for t in 0..horizon {
-        let index = objects.split(env, d, policy, cache, &mut c.obs)?;
+        let index = objects.split(env, policy, cache, &mut c.obs)?;
         let states = &c.obs[t * n * d..];
         let act = policy.act(&Observations { states, features: &objects.features, object: &index }, rng)?;
         env.step(&act.env_actions)?;
@@ -319,21 +288,18 @@ fn collect(
         }
         // The run's success and returns are the task's: episodes that began at the goal grasp
         // (`EnvParams::start_at_goal`) train the policy but are not reported.
-        c.episodes.extend(env.drain_episodes().into_iter().filter(|e| !e.started_at_goal).map(|e| {
-            EpisodeSummary {
-                episode_return: e.episode_return,
-                terms: e.terms.values(),
-                length: e.length,
-                success: e.success,
-                final_distance: e.final_distance,
-            }
-        }));
+        c.episodes.extend(env.drain_episodes().iter().filter(|e| !e.started_at_goal).map(summary));
+        if let Some(eval) = eval.as_deref_mut() {
+            let act = act::act(policy, eval, cache, rng)?;
+            eval.step(&act::mean_actions(&act))?;
+            c.eval_episodes.extend(eval.drain_episodes().iter().map(summary));
+        }
     }
     // V(s_{t+1}): the next step's value inside the chunk, the current observations' after it,
     // the final observation's where the episode ended.
     c.bootstrap[..(horizon - 1) * n].copy_from_slice(&c.values[n..]);
     let mut states = Vec::with_capacity(n * d);
-    let index = objects.split(env, d, policy, cache, &mut states)?;
+    let index = objects.split(env, policy, cache, &mut states)?;
     let last =
         policy.values(&Observations { states: &states, features: &objects.features, object: &index })?;
     c.bootstrap[(horizon - 1) * n..].copy_from_slice(&last);

@@ -1,12 +1,15 @@
 //! Checkpoints: the weights (`weights.safetensors`, the names of `policy`, opens in Python),
-//! the optimiser state (`optimizer.safetensors`) and the run's counters (`state.json`), each
-//! replaced atomically so a crash never leaves a half-written checkpoint.
+//! the optimiser state (`optimizer.safetensors`) and the run's configuration and counters
+//! (`state.json`), each replaced atomically so a crash never leaves a half-written checkpoint.
+//! The configuration is stored whole, so a checkpoint of a run with `--ppo` overrides can be
+//! evaluated and resumed without knowing them.
 
 use std::path::Path;
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use unidex_common::atomic_file::write_atomically;
+use unidex_common::policy::PpoConfig;
 
 /// Counters that continue across resumes.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -15,20 +18,20 @@ pub struct Counters {
     pub env_steps: u64,
 }
 
-/// What `state.json` holds beside the counters.
+/// What `state.json` holds: the preset's name and the configuration's hash (for people and
+/// scripts), the configuration itself and the counters.
 #[derive(Serialize, Deserialize)]
 struct State {
     preset: String,
     config_hash: String,
+    config: PpoConfig,
     counters: Counters,
 }
 
 /// One checkpoint in memory.
 pub struct Checkpoint {
-    /// The preset's name.
-    pub preset: String,
-    /// The configuration's hash; a resume with another configuration is refused.
-    pub config_hash: String,
+    /// The run's configuration; a resume with another one is refused.
+    pub config: PpoConfig,
     /// The counters.
     pub counters: Counters,
     /// The policy's safetensors.
@@ -43,8 +46,9 @@ impl Checkpoint {
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let state = State {
-            preset: self.preset.clone(),
-            config_hash: self.config_hash.clone(),
+            preset: self.config.preset.clone(),
+            config_hash: self.config.hash(),
+            config: self.config.clone(),
             counters: self.counters.clone(),
         };
         // Weights and optimiser first: a state.json always describes files at least as new.
@@ -60,12 +64,17 @@ impl Checkpoint {
             let path = dir.join(name);
             std::fs::read(&path).with_context(|| format!("reading checkpoint file {}", path.display()))
         };
-        let state: State = serde_json::from_slice(&read("state.json")?).with_context(|| {
-            format!("{}: not a unidex checkpoint state", dir.join("state.json").display())
-        })?;
+        let path = dir.join("state.json");
+        let state: State = serde_json::from_slice(&read("state.json")?)
+            .with_context(|| format!("{}: not a unidex checkpoint state", path.display()))?;
+        anyhow::ensure!(
+            state.config.hash() == state.config_hash,
+            "{}: the configuration does not match its hash {} (edited by hand?)",
+            path.display(),
+            state.config_hash
+        );
         Ok(Self {
-            preset: state.preset,
-            config_hash: state.config_hash,
+            config: state.config,
             counters: state.counters,
             weights: read("weights.safetensors")?,
             optimizer: read("optimizer.safetensors")?,
@@ -85,8 +94,7 @@ mod tests {
     fn round_trips_and_names_a_missing_file() {
         let dir = tempfile::tempdir().unwrap();
         let c = Checkpoint {
-            preset: "smoke".into(),
-            config_hash: "h".into(),
+            config: PpoConfig::smoke(),
             counters: Counters { env_steps: 42 },
             weights: vec![1, 2, 3],
             optimizer: vec![4],
@@ -94,6 +102,14 @@ mod tests {
         c.save(dir.path()).unwrap();
         let back = Checkpoint::load(dir.path()).unwrap();
         assert_eq!((back.counters.env_steps, back.weights, back.optimizer), (42, vec![1, 2, 3], vec![4]));
+        assert_eq!(back.config, PpoConfig::smoke());
+        // A configuration edited without its hash is refused, naming the file.
+        let state = dir.path().join("state.json");
+        let edited = std::fs::read_to_string(&state).unwrap().replace("\"epochs\": 2", "\"epochs\": 3");
+        std::fs::write(&state, edited).unwrap();
+        let e = Checkpoint::load(dir.path()).err().unwrap();
+        assert!(format!("{e:#}").contains("state.json") && format!("{e:#}").contains("hash"), "{e:#}");
+        c.save(dir.path()).unwrap();
         std::fs::remove_file(dir.path().join("optimizer.safetensors")).unwrap();
         let e = Checkpoint::load(dir.path()).err().unwrap();
         assert!(format!("{e:#}").contains("optimizer.safetensors"), "{e:#}");

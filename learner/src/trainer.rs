@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use unidex_common::env::RewardTerms;
-use unidex_common::msg::{Keys, Losses, Metrics, RolloutChunk, WeightsMsg};
+use unidex_common::msg::{EpisodeSummary, Keys, Losses, Metrics, RolloutChunk, WeightsMsg};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -73,10 +73,11 @@ impl Trainer {
             let dir = cfg.checkpoint_dir.as_ref().context("--resume needs a checkpoint directory")?;
             let ckpt = Checkpoint::load(dir)?;
             anyhow::ensure!(
-                ckpt.config_hash == cfg.ppo.hash(),
-                "{}: the checkpoint was written with another configuration (preset {:?})",
+                ckpt.config.hash() == cfg.ppo.hash(),
+                "{}: the checkpoint was written with another configuration (preset {:?}, hash {})",
                 dir.display(),
-                ckpt.preset
+                ckpt.config.preset,
+                ckpt.config.hash()
             );
             ppo.load_weights(&ckpt.weights)?;
             ppo.load_optimizer_safetensors(&ckpt.optimizer)?;
@@ -168,9 +169,8 @@ impl Trainer {
         m.env_steps = self.counters.env_steps;
         m.fps = samples as f64 / elapsed.max(1e-9);
         m.actors = self.actors.len();
-        m.episodes = summary.episodes;
-        m.success_rate = (summary.episodes > 0).then(|| summary.successes as f64 / summary.episodes as f64);
-        m.episode_return = (summary.episodes > 0).then(|| summary.return_sum / summary.episodes as f64);
+        (m.episodes, m.success_rate, m.episode_return) = summary.training.figures();
+        (m.eval_episodes, m.eval_success_rate, m.eval_episode_return) = summary.eval.figures();
         m.reward_terms = RewardTerms::NAMES
             .iter()
             .zip(summary.term_sums)
@@ -193,8 +193,7 @@ impl Trainer {
     pub fn checkpoint(&self) -> anyhow::Result<()> {
         let Some(dir) = &self.cfg.checkpoint_dir else { return Ok(()) };
         Checkpoint {
-            preset: self.cfg.ppo.preset.clone(),
-            config_hash: self.cfg.ppo.hash(),
+            config: self.cfg.ppo.clone(),
             counters: self.counters.clone(),
             weights: self.ppo.policy().to_safetensors()?,
             optimizer: self.ppo.optimizer_to_safetensors()?,
@@ -210,13 +209,37 @@ impl Trainer {
     }
 }
 
-/// What the finished episodes of a batch add up to.
+/// What a batch's samples and finished episodes add up to.
 #[derive(Default)]
 struct BatchSummary {
+    training: EpisodeTally,
+    eval: EpisodeTally,
+    term_sums: [f64; 4],
+}
+
+/// Counts and sums over finished episodes.
+#[derive(Default)]
+struct EpisodeTally {
     episodes: u64,
     successes: u64,
     return_sum: f64,
-    term_sums: [f64; 4],
+}
+
+impl EpisodeTally {
+    fn add(&mut self, episodes: &[EpisodeSummary]) {
+        for e in episodes {
+            self.episodes += 1;
+            self.successes += u64::from(e.success);
+            self.return_sum += f64::from(e.episode_return);
+        }
+    }
+
+    /// (episodes, success rate, mean return); the rates are `None` without episodes.
+    fn figures(&self) -> (u64, Option<f64>, Option<f64>) {
+        let n = self.episodes as f64;
+        let some = self.episodes > 0;
+        (self.episodes, some.then(|| self.successes as f64 / n), some.then(|| self.return_sum / n))
+    }
 }
 
 /// The PPO batch of `chunks`: GAE per chunk (truncations bootstrap), samples flattened,
@@ -246,11 +269,8 @@ fn batch_of(chunks: &[RolloutChunk], cfg: &PpoConfig) -> anyhow::Result<(PpoBatc
         b.values.extend_from_slice(&c.values);
         b.advantages.extend(adv);
         b.returns.extend(ret);
-        for e in &c.episodes {
-            s.episodes += 1;
-            s.successes += u64::from(e.success);
-            s.return_sum += f64::from(e.episode_return);
-        }
+        s.training.add(&c.episodes);
+        s.eval.add(&c.eval_episodes);
         for row in c.reward_terms.chunks_exact(4) {
             for (sum, v) in s.term_sums.iter_mut().zip(row) {
                 *sum += f64::from(*v);

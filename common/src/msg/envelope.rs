@@ -170,6 +170,15 @@ impl Opened<'_> {
             .ok_or_else(|| MsgError::Field { schema: self.schema, field: name.to_owned() })
     }
 
+    /// A metadata field holding JSON, or `T::default()` where the writer had none: for fields
+    /// added within a schema version, which a reader that predates them skips unread.
+    pub fn json_or_default<T: serde::de::DeserializeOwned + Default>(
+        &self,
+        name: &str,
+    ) -> Result<T, MsgError> {
+        if self.meta.contains_key(name) { self.json(name) } else { Ok(T::default()) }
+    }
+
     /// The f32 array `name`, which must have shape `shape`; refuses non-finite values.
     pub fn f32s(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, MsgError> {
         let data = self.raw(name, Dtype::F32, shape)?;
@@ -239,6 +248,17 @@ mod tests {
         assert_eq!(m.u8s("flags", &[2]).unwrap(), vec![0, 1]);
         assert!(matches!(m.f32s("x", &[4]), Err(MsgError::Shape { .. })));
         assert!(matches!(m.f32s("nope", &[1]), Err(MsgError::Field { .. })));
+    }
+
+    #[test]
+    fn a_json_field_added_later_reads_as_its_default_where_absent() {
+        let bytes =
+            Envelope::new("unidex.test").field("later", "[1,2]").field("broken", "[1,").encode().unwrap();
+        let m = Envelope::open(&bytes, "unidex.test").unwrap();
+        assert_eq!(m.json_or_default::<Vec<u32>>("later").unwrap(), vec![1, 2]);
+        assert_eq!(m.json_or_default::<Vec<u32>>("absent").unwrap(), Vec::<u32>::new());
+        let e = m.json_or_default::<Vec<u32>>("broken").unwrap_err();
+        assert!(e.to_string().contains("broken"), "a present but malformed field is an error: {e}");
     }
 
     #[test]

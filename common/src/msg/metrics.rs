@@ -34,6 +34,17 @@ pub struct Metrics {
     pub episode_return: Option<f64>,
     /// Episodes that ended since the last update.
     pub episodes: u64,
+    /// Success rate of the evaluation episodes (the policy's mean action, actors'
+    /// `--eval-envs`) that ended since the last update (`null` if none did): what a trained
+    /// teacher does without exploration noise, the figure papers report.
+    #[serde(default)]
+    pub eval_success_rate: Option<f64>,
+    /// Mean return of those episodes.
+    #[serde(default)]
+    pub eval_episode_return: Option<f64>,
+    /// Evaluation episodes that ended since the last update.
+    #[serde(default)]
+    pub eval_episodes: u64,
     /// Mean per-step reward terms of the update's samples, by name (goal, reach, lift, move).
     pub reward_terms: std::collections::BTreeMap<String, f64>,
     /// The update's losses.

@@ -61,6 +61,10 @@ pub struct RolloutChunk {
     pub bootstrap: Vec<f32>,
     /// The episodes that ended inside the chunk.
     pub episodes: Vec<EpisodeSummary>,
+    /// Episodes of the actor's evaluation environments that ended inside the chunk: played
+    /// with the policy's mean action, not part of the samples above. Added within schema
+    /// version 1: a chunk without them decodes with none.
+    pub eval_episodes: Vec<EpisodeSummary>,
 }
 
 /// One finished episode, for the learner's success rate and returns.
@@ -85,8 +89,12 @@ impl RolloutChunk {
         let f32s = |shape: Vec<usize>, data: &[f32]| Array::F32 { shape, data: data.to_vec() };
         let u8s = |data: &[u8]| Array::U8 { shape: vec![t, n], data: data.to_vec() };
         let k = self.clouds.len() / (3 * self.cloud_points.max(1));
-        let episodes = serde_json::to_string(&self.episodes)
-            .map_err(|e| MsgError::Field { schema: SCHEMA, field: format!("episodes ({e})") })?;
+        let json = |name: &str, episodes: &[EpisodeSummary]| {
+            serde_json::to_string(episodes)
+                .map_err(|e| MsgError::Field { schema: SCHEMA, field: format!("{name} ({e})") })
+        };
+        let (episodes, eval_episodes) =
+            (json("episodes", &self.episodes)?, json("eval_episodes", &self.eval_episodes)?);
         Envelope::new(SCHEMA)
             .field("actor", &self.actor)
             .field("policy_version", self.policy_version)
@@ -97,6 +105,7 @@ impl RolloutChunk {
             .field("cloud_points", self.cloud_points)
             .field("reward_terms", RewardTerms::NAMES.join(","))
             .field("episodes", episodes)
+            .field("eval_episodes", eval_episodes)
             .array("env_ids", Array::U32 { shape: vec![n], data: self.env_ids.clone() })
             .array("obs", f32s(vec![t, n, self.obs_dim], &self.obs))
             .array("clouds", f32s(vec![k, self.cloud_points, 3], &self.clouds))
@@ -153,6 +162,7 @@ impl RolloutChunk {
             truncated: flags("truncated")?,
             bootstrap: m.f32s("bootstrap", &[t, n])?,
             episodes: m.json("episodes")?,
+            eval_episodes: m.json_or_default("eval_episodes")?,
         };
         if p > 0
             && let Some(i) = chunk.cloud_index.iter().position(|&c| c as usize >= k)
@@ -207,6 +217,13 @@ pub(crate) mod tests {
                 length: 200,
                 success: true,
                 final_distance: 0.01,
+            }],
+            eval_episodes: vec![EpisodeSummary {
+                episode_return: -3.0,
+                terms: [0.5, 0.0, 0.0, -1.0],
+                length: 200,
+                success: false,
+                final_distance: 0.3,
             }],
         }
     }

@@ -1,6 +1,6 @@
 //! `unidex env`: run the grasping environment — speed figures and policy rollouts.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -10,11 +10,14 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
+use unidex_actor::act::{self, FeatureCache};
 use unidex_actor::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
 use unidex_actor::record::{EnvRecorder, env_setup};
 use unidex_common::env::RewardTerms;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
 use unidex_common::policy::params::normal;
+use unidex_common::policy::{ActorCritic, PolicyDims, PpoConfig};
+use unidex_learner::checkpoint::Checkpoint;
 
 /// `unidex env ...`
 #[derive(Subcommand)]
@@ -37,39 +40,53 @@ pub enum EnvCommand {
         json: bool,
     },
     /// Run a policy for whole episodes and report success rate, returns and reward terms.
-    Rollout {
-        /// Which policy acts.
-        #[arg(long, value_enum, default_value_t = PolicyKind::Scripted)]
-        policy: PolicyKind,
-        /// Episodes to run (in total, over all environments).
-        #[arg(long, default_value_t = 10)]
-        episodes: usize,
-        /// Environments stepped in parallel.
-        #[arg(long, default_value_t = 2)]
-        envs: usize,
-        /// Gaussian noise of this standard deviation added to every action before the
-        /// environment clips it to [−1, 1]: how much of a learner's exploration noise the
-        /// policy's grasp survives.
-        #[arg(long, default_value_t = 0.0)]
-        action_noise: f32,
-        #[command(flatten)]
-        objects: EnvArgs,
-        /// Record every step into this MCAP file (see `unidex replay`).
-        #[arg(long)]
-        record: Option<PathBuf>,
-        /// Print one JSON document instead of a summary.
-        #[arg(long)]
-        json: bool,
-    },
+    Rollout(RolloutArgs),
 }
 
-/// Policies `env rollout` can run without a trained network.
-#[derive(Clone, Copy, Debug, ValueEnum)]
+/// `unidex env rollout`'s arguments.
+#[derive(Args)]
+pub struct RolloutArgs {
+    /// Which policy acts.
+    #[arg(long, value_enum, default_value_t = PolicyKind::Scripted)]
+    policy: PolicyKind,
+    /// The checkpoint directory `--policy checkpoint` acts with (a learner's or `unidex
+    /// train`'s `--checkpoint-dir`).
+    #[arg(long, required_if_eq("policy", "checkpoint"))]
+    checkpoint: Option<PathBuf>,
+    /// With `--policy checkpoint`: sample actions as the actors do in training, instead
+    /// of acting with the mean (the deterministic policy, what an evaluation reports).
+    #[arg(long)]
+    stochastic: bool,
+    /// Episodes to run (in total, over all environments).
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Environments stepped in parallel.
+    #[arg(long, default_value_t = 2)]
+    envs: usize,
+    /// Gaussian noise of this standard deviation added to every action before the
+    /// environment clips it to [−1, 1]: how much of a learner's exploration noise the
+    /// policy's grasp survives.
+    #[arg(long, default_value_t = 0.0)]
+    action_noise: f32,
+    #[command(flatten)]
+    objects: EnvArgs,
+    /// Record every step into this MCAP file (see `unidex replay`).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Print one JSON document instead of a summary.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Policies `env rollout` can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum PolicyKind {
     /// Uniform random actions.
     Random,
     /// Approach from above, close the fingers, lift.
     Scripted,
+    /// A trained teacher from `--checkpoint`.
+    Checkpoint,
 }
 
 /// Which objects go on the table, and how the environments run.
@@ -149,15 +166,16 @@ fn progress(len: u64, what: &str) -> ProgressBar {
 
 /// Runs an `unidex env` subcommand.
 pub fn run(cmd: EnvCommand) -> anyhow::Result<()> {
-    let (EnvCommand::Bench { envs, objects, .. } | EnvCommand::Rollout { envs, objects, .. }) = &cmd;
-    let threads = objects.threads.unwrap_or_else(super::num_cores).min(*envs).max(1);
+    let (envs, objects) = match &cmd {
+        EnvCommand::Bench { envs, objects, .. } => (*envs, objects),
+        EnvCommand::Rollout(args) => (args.envs, &args.objects),
+    };
+    let threads = objects.threads.unwrap_or_else(super::num_cores).min(envs).max(1);
     let pool =
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     pool.install(|| match cmd {
         EnvCommand::Bench { envs, steps, objects, .. } => bench(envs, steps, &objects),
-        EnvCommand::Rollout { policy, episodes, envs, action_noise, objects, record, json } => {
-            rollout(policy, episodes, envs, action_noise, &objects, record.as_deref(), json)
-        }
+        EnvCommand::Rollout(args) => rollout(&args),
     })
 }
 
@@ -212,19 +230,20 @@ fn bench(envs: usize, steps: usize, objects: &EnvArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn rollout(
-    policy: PolicyKind,
-    episodes: usize,
-    envs: usize,
-    action_noise: f32,
-    objects: &EnvArgs,
-    record: Option<&std::path::Path>,
-    json_out: bool,
-) -> anyhow::Result<()> {
-    let params = objects.env_params()?;
+fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
+    let RolloutArgs { policy, episodes, envs, action_noise, ref objects, json: json_out, .. } = *args;
+    let mut params = objects.env_params()?;
+    let teacher = match &args.checkpoint {
+        Some(dir) if policy == PolicyKind::Checkpoint => Some(Teacher::load(dir)?),
+        Some(_) => anyhow::bail!("--checkpoint needs --policy checkpoint"),
+        None => None,
+    };
+    if let Some(t) = &teacher {
+        params.obs = super::roles::obs_config(&t.config);
+    }
     let (hand, pool) = setup(envs, objects, &params)?;
     let mut env = VecEnv::new(envs, Arc::clone(&hand), Arc::clone(&pool), params.clone())?;
-    let mut recorder = match record {
+    let mut recorder = match &args.record {
         Some(path) => {
             let setup = env_setup(&params, objects.manifest(), &pool);
             Some(EnvRecorder::create(path, "unidex env rollout", setup, &mut env)?)
@@ -234,6 +253,7 @@ fn rollout(
     let a_len = hand.action_len();
     let o_len = hand.layout.len();
     let mut scripted = ScriptedGrasp::new(&hand, &params, envs);
+    let mut acting = teacher.map(|t| t.acting(&hand)).transpose()?;
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed);
     let mut actions = vec![0.0f32; envs * a_len];
     let mut done: Vec<EpisodeStats> = Vec::with_capacity(episodes);
@@ -242,6 +262,9 @@ fn rollout(
     // far are reported.
     let stop = super::roles::stop_on_signal()?;
     while done.len() < episodes && !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        if let Some(acting) = acting.as_mut() {
+            acting.act(&env, args.stochastic, &mut rng, &mut actions)?;
+        }
         for i in 0..envs {
             let row = &mut actions[i * a_len..(i + 1) * a_len];
             match policy {
@@ -250,6 +273,7 @@ fn rollout(
                     let step = env.env(i).episode_step();
                     scripted.act(i, step, &env.observations()[i * o_len..(i + 1) * o_len], &hand, row);
                 }
+                PolicyKind::Checkpoint => {}
             }
             if action_noise > 0.0 {
                 row.iter_mut().for_each(|a| *a += action_noise * normal(&mut rng) as f32);
@@ -281,6 +305,8 @@ fn rollout(
     let counters = env.counters();
     let summary = json!({
         "policy": format!("{policy:?}").to_lowercase(),
+        "checkpoint": args.checkpoint,
+        "stochastic": args.stochastic,
         "action_noise": action_noise,
         "episodes": done.len(),
         // Counted in the figures below, unlike in a training run's metrics.
@@ -307,4 +333,47 @@ fn rollout(
         println!("mean reward terms per episode: {}", summary["reward_terms"]);
     }
     Ok(())
+}
+
+/// A trained teacher as a checkpoint holds it: the preset's configuration and the weights.
+struct Teacher {
+    config: PpoConfig,
+    weights: Vec<u8>,
+}
+
+impl Teacher {
+    /// Reads the checkpoint in `dir`, with the configuration it was trained under.
+    fn load(dir: &Path) -> anyhow::Result<Self> {
+        let checkpoint = Checkpoint::load(dir)?;
+        Ok(Self { config: checkpoint.config, weights: checkpoint.weights })
+    }
+
+    /// The networks with the weights, for environments of `hand`.
+    fn acting(self, hand: &HandSetup) -> anyhow::Result<TeacherActing> {
+        let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
+        let mut policy = ActorCritic::new(&self.config, dims, 0);
+        policy.load_safetensors(&self.weights).context("the checkpoint's weights")?;
+        Ok(TeacherActing { policy, features: FeatureCache::default() })
+    }
+}
+
+/// A teacher acting on a [`VecEnv`].
+struct TeacherActing {
+    policy: ActorCritic,
+    features: FeatureCache,
+}
+
+impl TeacherActing {
+    /// Every environment's action into `out`: the mean, or a sample when `stochastic`.
+    fn act(
+        &mut self,
+        env: &VecEnv,
+        stochastic: bool,
+        rng: &mut ChaCha8Rng,
+        out: &mut [f32],
+    ) -> anyhow::Result<()> {
+        let act = act::act(&self.policy, env, &mut self.features, rng)?;
+        out.copy_from_slice(&if stochastic { act.env_actions } else { act::mean_actions(&act) });
+        Ok(())
+    }
 }

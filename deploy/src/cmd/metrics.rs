@@ -14,12 +14,13 @@ use super::roles::NetArgs;
 type Cell = fn(&Metrics) -> String;
 
 /// The table's columns: header and cell.
-const COLUMNS: [(&str, Cell); 11] = [
+const COLUMNS: [(&str, Cell); 12] = [
     ("version", |m| m.version.to_string()),
     ("env_steps", |m| m.env_steps.to_string()),
     ("fps", |m| format!("{:.0}", m.fps)),
     ("actors", |m| m.actors.to_string()),
     ("success", |m| m.success_rate.map_or("-".into(), |s| format!("{s:.3}"))),
+    ("eval_success", |m| m.eval_success_rate.map_or("-".into(), |s| format!("{s:.3}"))),
     ("return", |m| m.episode_return.map_or("-".into(), |r| format!("{r:.2}"))),
     ("policy_loss", |m| format!("{:.4}", m.losses.policy)),
     ("value_loss", |m| format!("{:.4}", m.losses.value)),

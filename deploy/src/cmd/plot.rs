@@ -98,6 +98,8 @@ struct Curves {
     env_steps: Vec<f64>,
     /// Only the updates in which episodes ended.
     success: Vec<(f64, f64)>,
+    /// Only the updates in which evaluation episodes (the mean action) ended.
+    eval_success: Vec<(f64, f64)>,
     /// Only the updates in which episodes ended.
     episode_return: Vec<(f64, f64)>,
     /// By term name, in [`TERM_ORDER`] then by name.
@@ -143,6 +145,7 @@ impl Curves {
             .collect();
         Self {
             success: at(|m| m.success_rate),
+            eval_success: at(|m| m.eval_success_rate),
             episode_return: at(|m| m.episode_return),
             entropy: at(|m| Some(m.entropy)),
             env_steps: records.iter().map(|m| m.env_steps as f64).collect(),
@@ -186,6 +189,9 @@ fn summary(records: &[Metrics], curves: &Curves) -> String {
     if let Some(&(_, rate)) = curves.success.last() {
         s.push_str(&format!(", last success rate {rate:.2}"));
     }
+    if let Some(&(_, rate)) = curves.eval_success.last() {
+        s.push_str(&format!(", last evaluation success {rate:.2}"));
+    }
     s
 }
 
@@ -213,6 +219,7 @@ fn draw(curves: &Curves, title: &str, summary: &str) -> anyhow::Result<Vec<u8>> 
     plotters::style::register_font(FAMILY, FontStyle::Normal, FONT)
         .map_err(|_| anyhow!("the bundled font is not a usable TrueType font"))?;
     let smooth_success = trailing_mean(&curves.success);
+    let smooth_eval = trailing_mean(&curves.eval_success);
     let smooth_return = trailing_mean(&curves.episode_return);
     let per_update =
         |colour, points| Line { label: "per update".into(), colour, points, width: 1, dots: true };
@@ -227,7 +234,20 @@ fn draw(curves: &Curves, title: &str, summary: &str) -> anyhow::Result<Vec<u8>> 
         Panel {
             y_desc: "success rate",
             y_range: -0.02..1.02,
-            lines: vec![per_update(faded(COLOURS[0]), &curves.success), mean(COLOURS[0], &smooth_success)],
+            lines: {
+                let mut lines =
+                    vec![per_update(faded(COLOURS[0]), &curves.success), mean(COLOURS[0], &smooth_success)];
+                if !curves.eval_success.is_empty() {
+                    lines.push(Line {
+                        label: format!("evaluation (mean action), mean of last {SMOOTH}"),
+                        colour: COLOURS[2],
+                        points: &smooth_eval,
+                        width: 3,
+                        dots: false,
+                    });
+                }
+                lines
+            },
             empty: "no episode ended",
         },
         Panel {

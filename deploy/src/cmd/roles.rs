@@ -144,7 +144,7 @@ impl LearnerArgs {
 }
 
 /// The observation the preset's networks read.
-fn obs_config(ppo: &PpoConfig) -> ObsConfig {
+pub(crate) fn obs_config(ppo: &PpoConfig) -> ObsConfig {
     ObsConfig {
         point_cloud: ppo.net.cloud_points > 0,
         cloud_points: ppo.net.cloud_points,
@@ -188,11 +188,11 @@ pub fn learner(run: &str, net: &NetArgs, args: &LearnerArgs) -> anyhow::Result<(
     Ok(())
 }
 
-/// `unidex actor`.
+/// `unidex actor`, with `[training, evaluation]` environments.
 pub fn actor(
     run: &str,
     id: Option<String>,
-    envs: usize,
+    [envs, eval_envs]: [usize; 2],
     max_chunks: Option<u64>,
     record: Option<PathBuf>,
     net: &NetArgs,
@@ -202,7 +202,7 @@ pub fn actor(
     let stop = stop_on_signal()?;
     let id = id.unwrap_or_else(|| format!("actor-{}", std::process::id()));
     let record = record.map(|path| RecordTo { path, manifest: objects.manifest().map(Into::into) });
-    let cfg = WorkerConfig { id, envs, env: objects.env_params()?, max_chunks, record };
+    let cfg = WorkerConfig { id, envs, eval_envs, env: objects.env_params()?, max_chunks, record };
     let pool = Arc::new(objects.pool()?);
     let session = net.open()?;
     // The environments step on this many threads (default: all cores).
@@ -216,11 +216,12 @@ pub fn actor(
     Ok(())
 }
 
-/// `unidex train`: learner and `actors` actors of `envs` environments each, in this process.
+/// `unidex train`: learner and `actors` actors of `[training, evaluation]` environments each,
+/// in this process.
 pub fn train(
     run: &str,
     actors: usize,
-    envs: usize,
+    [envs, eval_envs]: [usize; 2],
     learner_args: &LearnerArgs,
     objects: &EnvArgs,
     json: bool,
@@ -254,6 +255,7 @@ pub fn train(
                 let cfg = WorkerConfig {
                     id: format!("local-{k}"),
                     envs,
+                    eval_envs,
                     env: unidex_actor::env::EnvParams { seed: env.seed + k as u64, ..env.clone() },
                     max_chunks: None,
                     record: None,
@@ -282,11 +284,17 @@ pub fn train(
                 println!("{}", String::from_utf8_lossy(&m.encode()));
             }
             bar.set_position(m.updates);
+            let rate = |r: Option<f64>| r.map_or("-".into(), |s| format!("{s:.2}"));
             bar.set_message(format!(
-                "{:.0} env steps/s, return {}, success {}",
+                "{:.0} env steps/s, return {}, success {}{}",
                 m.fps,
                 m.episode_return.map_or("-".into(), |r| format!("{r:.1}")),
-                m.success_rate.map_or("-".into(), |s| format!("{s:.2}")),
+                rate(m.success_rate),
+                if eval_envs > 0 {
+                    format!(", eval success {}", rate(m.eval_success_rate))
+                } else {
+                    String::new()
+                },
             ));
         }
         bar.finish();

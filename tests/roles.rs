@@ -80,7 +80,7 @@ fn learner(run: &str, endpoint: &str, dir: &Path, resume: bool) -> Proc {
     if resume {
         args.push("--resume");
     }
-    spawn(&args, if resume { Read::Log } else { Read::Nothing })
+    spawn(&args, Read::Log)
 }
 
 fn actor(run: &str, endpoint: &str, id: &str, record: Option<&Path>) -> Proc {
@@ -142,7 +142,9 @@ fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
     let run = format!("e2e{}", std::process::id());
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let dir = tempfile::tempdir().unwrap();
-    let learner1 = learner(&run, &endpoint, dir.path(), false);
+    let mut learner1 = learner(&run, &endpoint, dir.path(), false);
+    // Drained from the start: a full pipe would stall the learner.
+    let log1 = lines(learner1.0.stderr.take().unwrap());
     let (_metrics, rx) = metrics(&run, &endpoint);
     let a1 = actor(&run, &endpoint, "a1", None);
     // One actor records its every step: its policy's actions must re-simulate exactly.
@@ -180,14 +182,18 @@ fn actors_come_and_go_the_learner_resumes_and_bad_messages_are_refused() {
     // SIGTERM: the learner checkpoints and exits cleanly; --resume continues the version line.
     let status = learner1.terminate();
     assert!(status.success(), "learner exit: {status}");
-    let last = std::iter::from_fn(|| rx.recv_timeout(Duration::from_secs(2)).ok())
+    // The learner's own log names the version its exit checkpoint holds. Metrics published
+    // just before the exit may never reach the subscriber, so what it saw is only a lower bound.
+    let last = last_logged_version(&log1, "checkpoint written");
+    let seen = std::iter::from_fn(|| rx.recv_timeout(Duration::from_secs(2)).ok())
         .filter_map(|m| m["updates"].as_u64())
         .fold(r, u64::max);
+    assert!(last >= seen, "the exit checkpoint (version {last}) is older than a published update ({seen})");
     // The restarted learner's own log names the version it resumed and its first update: a
     // metrics subscriber reconnecting after the restart can miss the first few updates.
     let mut learner2 = learner(&run, &endpoint, dir.path(), true);
     let log = lines(learner2.0.stderr.take().unwrap());
-    assert_eq!(logged_version(&log, "resumed"), last, "the checkpoint is not the last update published");
+    assert_eq!(logged_version(&log, "resumed"), last, "the learner did not resume its exit checkpoint");
     assert_eq!(logged_version(&log, " update"), last + 1, "the version line does not continue");
     // The actors follow the resumed learner.
     wait_for(&rx, 60, "the actors following", |m| m["updates"].as_u64() > Some(last + 3) && m["actors"] == 2);
@@ -209,6 +215,17 @@ fn logged_version(log: &Receiver<String>, what: &str) -> u64 {
         }
     }
     panic!("the resumed learner never logged {what:?}");
+}
+
+/// The `version=` of the last log line containing `what`, read until the log ends.
+fn last_logged_version(log: &Receiver<String>, what: &str) -> u64 {
+    let mut version = None;
+    while let Ok(line) = log.recv_timeout(Duration::from_secs(30)) {
+        if line.contains(what) {
+            version = line.split_whitespace().find_map(|field| field.strip_prefix("version=")?.parse().ok());
+        }
+    }
+    version.unwrap_or_else(|| panic!("the learner never logged {what:?} with a version"))
 }
 
 /// `unidex replay FILE --json` with `args`, which must succeed: its summary.

@@ -125,6 +125,9 @@ pub struct DatasetManifest {
     pub objects: Vec<ManifestObject>,
 }
 
+/// One safetensors column: its shape and little-endian bytes.
+type Column = (Vec<usize>, Vec<u8>);
+
 impl ObjectGrasps {
     /// The file name of object `id` in a dataset directory.
     #[must_use]
@@ -147,14 +150,14 @@ impl ObjectGrasps {
                 problem: format!("grasp {i} has {} joints, the hand {dof}", self.grasps[i].joints.len()),
             });
         }
-        let floats = |width: usize, row: &dyn Fn(&GraspRecord) -> Vec<f32>| -> (Vec<usize>, Vec<u8>) {
-            let bytes = self.grasps.iter().flat_map(|g| row(g)).flat_map(f32::to_le_bytes).collect();
+        let floats = |width: usize, row: &dyn Fn(&GraspRecord) -> Vec<f32>| -> Column {
+            let bytes = self.grasps.iter().flat_map(row).flat_map(f32::to_le_bytes).collect();
             (vec![n, width], bytes)
         };
-        let vector = |value: &dyn Fn(&GraspRecord) -> f32| -> (Vec<usize>, Vec<u8>) {
+        let vector = |value: &dyn Fn(&GraspRecord) -> f32| -> Column {
             (vec![n], self.grasps.iter().flat_map(|g| value(g).to_le_bytes()).collect())
         };
-        let columns: [(Dtype, (Vec<usize>, Vec<u8>)); 9] = [
+        let columns: [(Dtype, Column); 9] = [
             (Dtype::F32, floats(3, &|g| g.translation.to_vec())),
             (Dtype::F32, floats(4, &|g| g.rotation.to_vec())),
             (Dtype::F32, floats(dof, &|g| g.joints.clone())),
@@ -387,7 +390,7 @@ mod tests {
         let stale = dir.path().join(".box-000-s0.08.safetensors.a1b2c3.tmp");
         std::fs::write(&stale, b"half").unwrap();
         sample().write(&dir.path().join("box.safetensors")).unwrap();
-        assert_eq!(remove_stale_temp_files(dir.path()).unwrap(), [stale.clone()]);
+        assert_eq!(remove_stale_temp_files(dir.path()).unwrap(), std::slice::from_ref(&stale));
         assert!(!stale.exists() && dir.path().join("box.safetensors").exists());
         assert!(remove_stale_temp_files(&dir.path().join("missing")).unwrap().is_empty());
     }

@@ -204,7 +204,8 @@ impl<'a> Validator<'a> {
         let mut poses = vec![Isometry3::identity(); chain.link_count()];
         chain.forward(grasp, &mut poses)?;
         // Each touching link's nearest candidate: (signed distance, point, outward normal).
-        let mut nearest: Vec<Option<(f64, Point3<f64>, Vector3<f64>)>> = vec![None; chain.link_count()];
+        type Candidate = (f64, Point3<f64>, Vector3<f64>);
+        let mut nearest: Vec<Option<Candidate>> = vec![None; chain.link_count()];
         for p in self.hand.contact_pool() {
             let x = poses[p.link] * p.pos;
             let surface = object.signed_distance(&x);

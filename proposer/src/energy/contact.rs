@@ -72,7 +72,7 @@ mod tests {
             Vector3::new(-0.3, 1.0, 0.4).normalize(),
             Vector3::new(0.1, -0.5, 1.0).normalize(),
         ];
-        let mut grads = vec![Vector3::zeros(); 3];
+        let mut grads = [Vector3::zeros(); 3];
         force_closure(&pts, &normals, &c, |i, g| grads[i] = g);
         let eps = 1e-6;
         for i in 0..3 {

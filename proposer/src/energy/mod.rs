@@ -162,12 +162,12 @@ impl<'a> Energy<'a> {
     ) -> Result<EnergyTerms, ProposerError> {
         let (hand, w) = (self.hand, &self.weights);
         let dof = hand.chain().dof();
-        if let Some(g) = &grad {
-            if g.joints.len() != dof {
-                return Err(
-                    HandError::Shape { what: "gradient joints", expected: dof, got: g.joints.len() }.into()
-                );
-            }
+        if let Some(g) = &grad
+            && g.joints.len() != dof
+        {
+            return Err(
+                HandError::Shape { what: "gradient joints", expected: dof, got: g.joints.len() }.into()
+            );
         }
         let pool = hand.contact_pool();
         if let Some(&index) = contacts.iter().find(|&&i| i >= pool.len()) {

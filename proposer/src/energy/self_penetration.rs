@@ -20,7 +20,7 @@ pub(super) fn self_penetration(points: &[Point3<f64>], grads: &mut Vec<Vector3<f
         for j in i + 1..points.len() {
             let offset = points[i] - points[j];
             let d = offset.norm();
-            if d >= SELF_PENETRATION_DISTANCE || d < SAME_POINT {
+            if !(SAME_POINT..SELF_PENETRATION_DISTANCE).contains(&d) {
                 continue;
             }
             energy += 2.0 * (SELF_PENETRATION_DISTANCE - d);

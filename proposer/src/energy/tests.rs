@@ -18,6 +18,7 @@ fn only(pick: fn(&mut EnergyWeights) -> &mut f64) -> EnergyWeights {
 
 /// Checks the analytic gradient of one term against central differences of its value, and
 /// returns the term's value.
+#[allow(clippy::too_many_arguments)] // a test helper: every argument is one knob of the check
 fn check_gradient(
     hand: &SynthHand,
     object: &SceneObject,

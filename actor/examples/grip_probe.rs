@@ -9,7 +9,8 @@
 //! Runs 32 episodes of [`ScriptedGrasp`] on the bundled `box-000-s0.10` with the environment
 //! parameters in `PARAMS.json`, adding Gaussian noise of standard deviation `SIGMA` to the
 //! chosen actions before the environment clips them. `APPROACH_STEPS 0` with `start_at_goal: 1`
-//! in the file holds and lifts the grasp the episode starts in. Prints one JSON line.
+//! in the file holds and lifts the grasp the episode starts in. Prints one JSON line, with the
+//! furthest any joint was pushed past its limit (`worst_joint_limit_excess`, rad).
 
 use std::sync::Arc;
 
@@ -58,6 +59,8 @@ fn main() -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut actions = vec![0.0; ENVS * a_len];
     let mut done = Vec::new();
+    // How far any joint was ever pushed past its limit (rad): rapier's joints giving way.
+    let mut worst_limit_excess = 0.0f32;
     while done.len() < EPISODES {
         for i in 0..ENVS {
             let row = &mut actions[i * a_len..(i + 1) * a_len];
@@ -68,6 +71,13 @@ fn main() -> Result<()> {
             }
         }
         env.step(&actions)?;
+        for i in 0..ENVS {
+            let joints = &env.env(i).state().joints;
+            for (q, j) in joints.iter().zip(&hand.model.joints) {
+                let past = (j.lower as f32 - q).max(q - j.upper as f32);
+                worst_limit_excess = worst_limit_excess.max(past);
+            }
+        }
         done.extend(env.drain_episodes());
     }
     done.truncate(EPISODES);
@@ -79,6 +89,7 @@ fn main() -> Result<()> {
         serde_json::json!({
             "params": path, "sigma": sigma, "noise_on": group, "episodes": done.len(),
             "success_rate": success, "mean_final_distance": distance,
+            "worst_joint_limit_excess": worst_limit_excess,
         })
     );
     Ok(())

@@ -30,7 +30,8 @@ pub struct WorkerConfig {
     pub envs: usize,
     /// Evaluation environments stepped beside them with the policy's mean action: their
     /// episodes go to the learner as `eval_episodes` (its `eval_success_rate`), never into the
-    /// samples. They start every episode above the object (`start_at_goal` does not apply).
+    /// samples. They start every episode the full `hand_clearance` from the goal
+    /// (`start_at_goal` and `near_clearance` do not apply).
     pub eval_envs: usize,
     /// The environments' parameters; the observation's cloud size is taken from the learner's
     /// configuration when the first weights arrive.
@@ -187,9 +188,9 @@ fn take(acting: &mut Acting, w: &WeightsMsg) -> anyhow::Result<()> {
 }
 
 /// The parameters of an actor's evaluation environments: the task as given, every episode
-/// started above the object, their own seeds.
+/// started the full `hand_clearance` from the goal, their own seeds.
 fn eval_params(params: &EnvParams) -> EnvParams {
-    EnvParams { start_at_goal: 0.0, seed: params.seed ^ EVAL_SEED, ..params.clone() }
+    EnvParams { start_at_goal: 0.0, near_clearance: None, seed: params.seed ^ EVAL_SEED, ..params.clone() }
 }
 
 /// Separates the evaluation environments' seeds from the training ones'.

@@ -216,6 +216,64 @@ fn the_scripted_grasp_lifts_boxes_and_cylinders() {
     assert!(lifted >= 3, "the scripted grasp lifts most boxes and cylinders to the target: {episodes:#?}");
 }
 
+/// The committed learning task (issue 4): the box-000-s0.10 side grasp, approached outward.
+fn learning_task() -> EnvParams {
+    serde_json::from_str(include_str!("../../docs/learning/lift-box-0.10-reach.json")).unwrap()
+}
+
+#[test]
+fn an_outward_start_backs_the_open_hand_away_from_the_object_along_its_goal() {
+    let pool = pool(&["box"], 0.10, 1);
+    let hand = hand();
+    let params = EnvParams { start_at_goal: 0.0, near_clearance: None, ..learning_task() };
+    let mut env = GraspEnv::new(Arc::clone(&hand), Arc::clone(&pool), Arc::new(params.clone()), 0);
+    env.reset().unwrap();
+    let s = env.state();
+    let goal_root = s.object * env.goal().unwrap().root_in_object;
+    let out = goal_root.translation.vector - s.object.translation.vector;
+    let offset = s.root.translation.vector - goal_root.translation.vector;
+    assert!((offset.norm() - params.hand_clearance).abs() < 1e-3, "{offset}");
+    assert!(offset.normalize().dot(&out.normalize()) > 0.999, "{offset} is not along {out}");
+    assert!(out.z < out.xy().norm(), "the task's goal grasps the box from the side: {out}");
+    assert!(s.joints.iter().all(|q| q.abs() < 0.02), "open: {:?}", s.joints);
+
+    // With a near clearance the distance is drawn between the two, along the same line.
+    let params = EnvParams { start_at_goal: 0.0, near_clearance: Some(0.01), ..learning_task() };
+    let mut env = GraspEnv::new(hand, pool, Arc::new(params.clone()), 1);
+    let distances: Vec<f32> = (0..6)
+        .map(|_| {
+            env.reset().unwrap();
+            let s = env.state();
+            let goal_root = s.object * env.goal().unwrap().root_in_object;
+            (s.root.translation.vector - goal_root.translation.vector).norm()
+        })
+        .collect();
+    assert!(distances.iter().all(|d| (0.0099..=params.hand_clearance + 1e-4).contains(d)), "{distances:?}");
+    assert!(distances.windows(2).any(|w| (w[0] - w[1]).abs() > 1e-3), "drawn, not fixed: {distances:?}");
+}
+
+#[test]
+fn the_learning_task_is_feasible_with_the_fingers_left_at_action_zero() {
+    // The reach opens the hand on the way in and closes it at the goal: a policy that moves
+    // only the root (the scripted one, its finger actions all 0) picks the box up.
+    let pool = pool(&["box"], 0.10, 1);
+    let hand = hand();
+    let params = EnvParams { start_at_goal: 0.0, near_clearance: None, ..learning_task() };
+    assert!(params.finger_actions.reaches());
+    let mut env = VecEnv::new(1, Arc::clone(&hand), pool, params.clone()).unwrap();
+    let mut policy = ScriptedGrasp::new(&hand, &params, 1);
+    (policy.approach_steps, policy.close_steps) = (12, 25);
+    let mut action = vec![0.0; hand.action_len()];
+    for _ in 0..params.episode_steps {
+        let step = env.env(0).episode_step();
+        policy.act(0, step, env.observations(), &hand, &mut action);
+        assert!(action[6..].iter().all(|&a| a == 0.0), "the fingers are never commanded");
+        env.step(&action).unwrap();
+    }
+    let episode = &env.drain_episodes()[0];
+    assert!(episode.success, "{episode:#?}");
+}
+
 #[test]
 fn an_episode_started_at_the_goal_begins_in_the_grasp_and_says_so() {
     let pool = pool(&["box"], 0.08, 1);

@@ -221,15 +221,19 @@ impl GraspEnv {
                 Goal { root_in_object: settled.inverse() * root, joints }
             }
         };
-        // The hand starts straight above its goal, its joints at zero; or at the goal itself.
+        // The hand starts away from its goal, its joints at zero; or at the goal itself.
         let goal_root = settled * goal.root_in_object;
         let at_goal =
             self.params.start_at_goal > 0.0 && self.rng.random_bool(f64::from(self.params.start_at_goal));
         let (start_root, start_joints) = if at_goal {
             (goal_root, goal.joints.as_slice())
         } else {
-            let above = goal_root.translation.vector + Vector3::new(0.0, 0.0, self.params.hand_clearance);
-            (Isometry3::from_parts(above.into(), goal_root.rotation), zeros.as_slice())
+            let away =
+                self.params.approach.direction(&goal_root.translation.vector, &settled.translation.vector);
+            let far = self.params.hand_clearance;
+            let clearance = self.params.near_clearance.map_or(far, |near| self.rng.random_range(near..=far));
+            let start = goal_root.translation.vector + clearance * away;
+            (Isometry3::from_parts(start.into(), goal_root.rotation), zeros.as_slice())
         };
         world.place(&settled, &start_root, start_joints).map_err(sim_error)?;
         world.state(&mut self.state);
@@ -244,7 +248,14 @@ impl GraspEnv {
         // The previous action of the first step is the one that holds the hand as placed (root
         // still, fingers at their start angles): what smoothing blends the first action with.
         let mut hold = vec![0.0; self.hand.action_len()];
-        self.params.finger_actions.actions(&self.hand, start_joints, &goal.joints, &mut hold[6..]);
+        let root_to_goal = (start_root.translation.vector - goal_root.translation.vector).norm();
+        self.params.finger_actions.actions(
+            &self.hand,
+            start_joints,
+            &goal.joints,
+            root_to_goal,
+            &mut hold[6..],
+        );
         let origin =
             EpisodeOrigin { stream: self.stream, rng_word_pos, episode: self.resets, object_index: index };
         self.resets += 1;
@@ -296,7 +307,15 @@ impl GraspEnv {
         let down_blocked = self.state.root.translation.z <= self.params.min_root_height && t.z < 0.0;
         let root = [t.x, t.y, if down_blocked { 0.0 } else { t.z }, r.x, r.y, r.z];
         let goal = self.episode.goal.as_ref().ok_or(EnvError::NotReset)?;
-        self.params.finger_actions.targets(&hand, &a[6..], &goal.joints, &mut self.scratch.fingers);
+        let goal_root = self.state.object * goal.root_in_object;
+        let root_to_goal = (self.state.root.translation.vector - goal_root.translation.vector).norm();
+        self.params.finger_actions.targets(
+            &hand,
+            &a[6..],
+            &goal.joints,
+            root_to_goal,
+            &mut self.scratch.fingers,
+        );
         let failed = match world.step(&root, &self.scratch.fingers) {
             Ok(()) => false,
             Err(SimError::NonFiniteState { bodies }) => {

@@ -28,10 +28,10 @@ mod vec_env;
 
 pub use canonical::YawFrame;
 pub use error::EnvError;
-pub use finger_actions::FingerActions;
+pub use finger_actions::{FingerActions, Reach};
 pub use grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};
 pub use hand_setup::HandSetup;
 pub use object_pool::ObjectPool;
-pub use params::{DefaultGoal, EnvParams};
+pub use params::{Approach, DefaultGoal, EnvParams};
 pub use scripted::ScriptedGrasp;
 pub use vec_env::{StepTrace, VecEnv};

@@ -1,5 +1,6 @@
 //! [`EnvParams`]: every number of the grasping task, in one `Default + serde` value.
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use unidex_common::env::{Goal, ObsConfig, RewardParams};
 
@@ -35,10 +36,18 @@ pub struct EnvParams {
     /// low (m): the simulated root is not stopped by the table. Default 0.015 (about a palm
     /// half-thickness plus a margin).
     pub min_root_height: f32,
-    /// The hand starts this far straight above its goal pose. Default 0.1.
+    /// The hand starts this far from its goal pose (m), in the direction `approach` names,
+    /// with its joints at zero. Default 0.1.
     pub hand_clearance: f32,
+    /// Which way the start lies from the goal. Default [`Approach::Above`].
+    pub approach: Approach,
+    /// When set, each start outside the grasp lies a distance drawn uniformly between this
+    /// and `hand_clearance` from the goal (m): a curriculum by mixture, whose near starts close
+    /// the hand about where it will hold. Evaluation environments always start at
+    /// `hand_clearance`. Default `null`: always `hand_clearance`.
+    pub near_clearance: Option<f32>,
     /// The probability that an episode starts with the hand already at its goal grasp (root
-    /// and joints) instead of above it with the joints at zero: reference-state
+    /// and joints) instead of away from it with the joints at zero: reference-state
     /// initialisation, so that a policy meets lifting before it can reach a grasp. Episodes
     /// starting so are flagged in their statistics. Default 0.
     pub start_at_goal: f32,
@@ -78,6 +87,8 @@ impl Default for EnvParams {
             settle_max_steps: 600,
             min_root_height: 0.015,
             hand_clearance: 0.1,
+            approach: Approach::Above,
+            near_clearance: None,
             start_at_goal: 0.0,
             action_smoothing: 1.0,
             finger_actions: FingerActions::Range,
@@ -101,6 +112,14 @@ impl EnvParams {
                 )));
             }
         }
+        if let Some(near) = self.near_clearance
+            && !(near >= 0.0 && near <= self.hand_clearance)
+        {
+            return Err(EnvError::Params(format!(
+                "near_clearance {near} is not a distance in [0, hand_clearance {}]",
+                self.hand_clearance
+            )));
+        }
         if !(0.0..=1.0).contains(&self.start_at_goal) {
             return Err(EnvError::Params(format!(
                 "start_at_goal {} is not a probability",
@@ -114,6 +133,33 @@ impl EnvParams {
             )));
         }
         self.finger_actions.validate()
+    }
+}
+
+/// Where an episode from outside the grasp starts: `hand_clearance` from the goal root, its
+/// rotation the goal's, its joints at zero (the open hand).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Approach {
+    /// Straight above the goal root. Right for a grasp from above (the default goal's);
+    /// for a grasp from the side the open fingers come down through the object's top, and
+    /// rapier's joints give way under them (BENCHMARKS, "Seventh session"). The default.
+    #[default]
+    Above,
+    /// Backed away from the object: on the line from the settled object's centre through the
+    /// goal root, further out. The open hand comes in along its own retreat.
+    Outward,
+}
+
+impl Approach {
+    /// The unit direction from the goal root position to the start, for an object whose
+    /// centre is at `object` (world). `Outward` falls back to up when the goal root sits at
+    /// the centre.
+    pub fn direction(self, goal_root: &Vector3<f32>, object: &Vector3<f32>) -> Vector3<f32> {
+        match self {
+            Self::Above => Vector3::z(),
+            Self::Outward => (goal_root - object).try_normalize(1e-6).unwrap_or_else(Vector3::z),
+        }
     }
 }
 
@@ -158,7 +204,28 @@ mod tests {
         assert_eq!(p.drop_rotation, None);
         assert_eq!(p.action_smoothing, 1.0);
         assert_eq!(p.finger_actions, FingerActions::Range);
+        assert_eq!((p.approach, p.near_clearance), (Approach::Above, None));
         p.validate().unwrap();
+    }
+
+    #[test]
+    fn the_outward_approach_backs_away_from_the_object_centre() {
+        let (root, centre) = (Vector3::new(0.08, 0.0, 0.09), Vector3::new(0.0, 0.0, 0.05));
+        let d = Approach::Outward.direction(&root, &centre);
+        assert!((d - (root - centre).normalize()).norm() < 1e-6 && d.x > 0.0, "{d}");
+        assert_eq!(Approach::Above.direction(&root, &centre), Vector3::z());
+        assert_eq!(Approach::Outward.direction(&centre, &centre), Vector3::z(), "degenerate: up");
+        let p: EnvParams = serde_json::from_str(r#"{"approach": "outward"}"#).unwrap();
+        assert_eq!(p.approach, Approach::Outward);
+    }
+
+    #[test]
+    fn a_near_clearance_beyond_the_clearance_is_refused_by_name() {
+        for near in [-0.01, 0.2, f32::NAN] {
+            let p = EnvParams { near_clearance: Some(near), ..EnvParams::default() };
+            assert!(p.validate().unwrap_err().to_string().contains("near_clearance"), "{near}");
+        }
+        EnvParams { near_clearance: Some(0.0), ..EnvParams::default() }.validate().unwrap();
     }
 
     #[test]

@@ -85,10 +85,12 @@ impl ScriptedGrasp {
             }
         }
         out[..6].copy_from_slice(&root);
-        if closing {
+        // A mapping with a reach opens and closes the hand by itself as the root comes in.
+        if closing || self.finger_actions.reaches() {
             self.finger_actions.hold(hand, goal_joints, &mut out[6..]);
         } else {
-            self.finger_actions.actions(hand, &self.open, goal_joints, &mut out[6..]);
+            let root_to_goal = (goal_pos - root_pos).norm();
+            self.finger_actions.actions(hand, &self.open, goal_joints, root_to_goal, &mut out[6..]);
         }
     }
 }

@@ -210,8 +210,7 @@ fn logged_version(log: &Receiver<String>, what: &str) -> u64 {
     let deadline = Instant::now() + Duration::from_secs(120);
     while let Ok(line) = log.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
         if line.contains(what) {
-            let version = line.split_whitespace().find_map(|field| field.strip_prefix("version="));
-            return version.and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("no version in {line:?}"));
+            return version_field(&line).unwrap_or_else(|| panic!("no version in {line:?}"));
         }
     }
     panic!("the resumed learner never logged {what:?}");
@@ -222,10 +221,15 @@ fn last_logged_version(log: &Receiver<String>, what: &str) -> u64 {
     let mut version = None;
     while let Ok(line) = log.recv_timeout(Duration::from_secs(30)) {
         if line.contains(what) {
-            version = line.split_whitespace().find_map(|field| field.strip_prefix("version=")?.parse().ok());
+            version = version_field(&line);
         }
     }
     version.unwrap_or_else(|| panic!("the learner never logged {what:?} with a version"))
+}
+
+/// The `version=` field of a log line.
+fn version_field(line: &str) -> Option<u64> {
+    line.split_whitespace().find_map(|field| field.strip_prefix("version=")?.parse().ok())
 }
 
 /// `unidex replay FILE --json` with `args`, which must succeed: its summary.

@@ -225,15 +225,15 @@ impl GraspEnv {
         let goal_root = settled * goal.root_in_object;
         let at_goal =
             self.params.start_at_goal > 0.0 && self.rng.random_bool(f64::from(self.params.start_at_goal));
-        let (start_root, start_joints) = if at_goal {
-            (goal_root, goal.joints.as_slice())
+        let (start_root, start_joints, clearance) = if at_goal {
+            (goal_root, goal.joints.as_slice(), 0.0)
         } else {
             let away =
                 self.params.approach.direction(&goal_root.translation.vector, &settled.translation.vector);
             let far = self.params.hand_clearance;
             let clearance = self.params.near_clearance.map_or(far, |near| self.rng.random_range(near..=far));
             let start = goal_root.translation.vector + clearance * away;
-            (Isometry3::from_parts(start.into(), goal_root.rotation), zeros.as_slice())
+            (Isometry3::from_parts(start.into(), goal_root.rotation), zeros.as_slice(), clearance)
         };
         world.place(&settled, &start_root, start_joints).map_err(sim_error)?;
         world.state(&mut self.state);
@@ -248,14 +248,7 @@ impl GraspEnv {
         // The previous action of the first step is the one that holds the hand as placed (root
         // still, fingers at their start angles): what smoothing blends the first action with.
         let mut hold = vec![0.0; self.hand.action_len()];
-        let root_to_goal = (start_root.translation.vector - goal_root.translation.vector).norm();
-        self.params.finger_actions.actions(
-            &self.hand,
-            start_joints,
-            &goal.joints,
-            root_to_goal,
-            &mut hold[6..],
-        );
+        self.params.finger_actions.actions(&self.hand, start_joints, &goal.joints, clearance, &mut hold[6..]);
         let origin =
             EpisodeOrigin { stream: self.stream, rng_word_pos, episode: self.resets, object_index: index };
         self.resets += 1;

@@ -31,7 +31,7 @@ pub struct WorkerConfig {
     /// Evaluation environments stepped beside them with the policy's mean action: their
     /// episodes go to the learner as `eval_episodes` (its `eval_success_rate`), never into the
     /// samples. They start every episode the full `hand_clearance` from the goal
-    /// (`start_at_goal` and `near_clearance` do not apply).
+    /// (`start_at_goal`, `near_clearance` and `curriculum` do not apply).
     pub eval_envs: usize,
     /// The environments' parameters; the observation's cloud size is taken from the learner's
     /// configuration when the first weights arrive.
@@ -190,7 +190,13 @@ fn take(acting: &mut Acting, w: &WeightsMsg) -> anyhow::Result<()> {
 /// The parameters of an actor's evaluation environments: the task as given, every episode
 /// started the full `hand_clearance` from the goal, their own seeds.
 fn eval_params(params: &EnvParams) -> EnvParams {
-    EnvParams { start_at_goal: 0.0, near_clearance: None, seed: params.seed ^ EVAL_SEED, ..params.clone() }
+    EnvParams {
+        start_at_goal: 0.0,
+        near_clearance: None,
+        curriculum: None,
+        seed: params.seed ^ EVAL_SEED,
+        ..params.clone()
+    }
 }
 
 /// Separates the evaluation environments' seeds from the training ones'.

@@ -6,7 +6,9 @@ use std::sync::Arc;
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unidex_actor::env::{EnvError, EnvParams, GraspEnv, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
+use unidex_actor::env::{
+    EnvError, EnvParams, GraspEnv, HandSetup, ObjectPool, ScriptedGrasp, StartCurriculum, VecEnv,
+};
 use unidex_common::env::{ObsConfig, ObsField};
 use unidex_common::objects::{
     DecompositionCache, Mesh, ObjectParams, PointCloud, PreparedObject, bundled_set,
@@ -272,6 +274,48 @@ fn the_learning_task_is_feasible_with_the_fingers_left_at_action_zero() {
     }
     let episode = &env.drain_episodes()[0];
     assert!(episode.success, "{episode:#?}");
+}
+
+#[test]
+fn the_start_curriculum_moves_out_as_the_grasp_succeeds_from_its_edge() {
+    // The scripted grasp succeeds from anywhere within the task's 5 cm, so each round of
+    // episodes started in the band promotes the frontier by one step.
+    let pool = pool(&["box"], 0.10, 1);
+    let hand = hand();
+    let curriculum = StartCurriculum { first: 0.01, step: 0.02, band_share: 1.0, promote_at: 0.5, window: 2 };
+    let params = EnvParams {
+        start_at_goal: 0.0,
+        near_clearance: None,
+        curriculum: Some(curriculum),
+        ..learning_task()
+    };
+    let envs = 2;
+    let mut env = VecEnv::new(envs, Arc::clone(&hand), pool, params.clone()).unwrap();
+    let mut policy = ScriptedGrasp::new(&hand, &params, envs);
+    (policy.approach_steps, policy.close_steps) = (12, 25);
+    let (a_len, o_len) = (hand.action_len(), hand.layout.len());
+    let mut actions = vec![0.0; envs * a_len];
+    let mut round = || {
+        for _ in 0..params.episode_steps {
+            for i in 0..envs {
+                let step = env.env(i).episode_step();
+                let obs = &env.observations()[i * o_len..(i + 1) * o_len];
+                policy.act(i, step, obs, &hand, &mut actions[i * a_len..(i + 1) * a_len]);
+            }
+            env.step(&actions).unwrap();
+        }
+        (env.drain_episodes(), env.start_limit().unwrap())
+    };
+    let (first, limit) = round();
+    assert!(first.iter().all(|e| e.success && e.start_clearance <= 0.01), "{first:#?}");
+    assert_eq!(limit, 0.03, "two band successes of two move the frontier one step");
+    // The episodes that began as the first ended were drawn under the old frontier; the round
+    // after them is drawn in the new band, beyond it.
+    round();
+    let (third, limit) = round();
+    assert!(third.iter().all(|e| (0.01..=0.03).contains(&e.start_clearance)), "{third:#?}");
+    assert!(third.iter().all(|e| e.success), "{third:#?}");
+    assert_eq!(limit, 0.05, "and again, up to hand_clearance");
 }
 
 #[test]

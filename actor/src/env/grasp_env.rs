@@ -44,11 +44,13 @@ pub struct EpisodeStats {
     pub sim_failure: bool,
     /// The episode began with the hand at its goal grasp (`EnvParams::start_at_goal`).
     pub started_at_goal: bool,
+    /// How far from its goal pose the hand began (m; 0 at the goal grasp).
+    pub start_clearance: f32,
 }
 
 /// Where an episode began: with the environment's parameters, pool and goal, this and the
 /// episode's actions determine every state of it (what a recording stores to re-simulate).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct EpisodeOrigin {
     /// The environment's generator stream.
     pub stream: u64,
@@ -58,6 +60,8 @@ pub struct EpisodeOrigin {
     pub episode: u64,
     /// The object's index in the pool.
     pub object_index: usize,
+    /// The start curriculum's frontier at the reset (`EnvParams::curriculum`), if there is one.
+    pub start_limit: Option<f32>,
 }
 
 /// Counters of bad input an environment absorbed.
@@ -92,6 +96,8 @@ pub struct GraspEnv {
     resets: u64,
     world: Option<Tabletop>,
     goal_override: Option<Goal>,
+    /// The start curriculum's frontier for the next reset (`None` without a curriculum).
+    start_limit: Option<f32>,
     episode: Episode,
     state: SimState,
     counters: EnvCounters,
@@ -133,6 +139,7 @@ impl GraspEnv {
         let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
         rng.set_stream(stream);
         let links = hand.model.links.len();
+        let start_limit = params.curriculum.as_ref().map(|c| c.first);
         let scratch = Scratch {
             action: vec![0.0; hand.action_len()],
             fingers: vec![0.0; hand.actuation.finger_count()],
@@ -149,6 +156,7 @@ impl GraspEnv {
             resets: 0,
             world: None,
             goal_override: None,
+            start_limit,
             episode: Episode::default(),
             state: SimState::default(),
             counters: EnvCounters::default(),
@@ -164,7 +172,7 @@ impl GraspEnv {
     /// Starts a new episode: a random object of the pool in a random orientation, dropped and
     /// settled (not counted as steps), the hand above it, palm down, at a random yaw.
     pub fn reset(&mut self) -> Result<(), EnvError> {
-        let rng_word_pos = self.rng.get_word_pos();
+        let (rng_word_pos, start_limit) = (self.rng.get_word_pos(), self.start_limit);
         let index = self.rng.random_range(0..self.pool.len());
         let object = Arc::clone(self.pool.get(index));
         // A fresh world per episode: rapier's contact and solver caches carry history, and an
@@ -230,8 +238,11 @@ impl GraspEnv {
         } else {
             let away =
                 self.params.approach.direction(&goal_root.translation.vector, &settled.translation.vector);
-            let far = self.params.hand_clearance;
-            let clearance = self.params.near_clearance.map_or(far, |near| self.rng.random_range(near..=far));
+            let (near, far) = (self.params.near_clearance, self.params.hand_clearance);
+            let clearance = match (&self.params.curriculum, start_limit) {
+                (Some(c), Some(limit)) => c.draw(near.unwrap_or(0.0), limit, &mut self.rng),
+                _ => near.map_or(far, |near| self.rng.random_range(near..=far)),
+            };
             let start = goal_root.translation.vector + clearance * away;
             (Isometry3::from_parts(start.into(), goal_root.rotation), zeros.as_slice(), clearance)
         };
@@ -249,8 +260,13 @@ impl GraspEnv {
         // still, fingers at their start angles): what smoothing blends the first action with.
         let mut hold = vec![0.0; self.hand.action_len()];
         self.params.finger_actions.actions(&self.hand, start_joints, &goal.joints, clearance, &mut hold[6..]);
-        let origin =
-            EpisodeOrigin { stream: self.stream, rng_word_pos, episode: self.resets, object_index: index };
+        let origin = EpisodeOrigin {
+            stream: self.stream,
+            rng_word_pos,
+            episode: self.resets,
+            object_index: index,
+            start_limit,
+        };
         self.resets += 1;
         self.episode = Episode {
             origin,
@@ -260,7 +276,11 @@ impl GraspEnv {
             goal: Some(goal),
             goal_links,
             yaw,
-            stats: EpisodeStats { started_at_goal: at_goal, ..EpisodeStats::default() },
+            stats: EpisodeStats {
+                started_at_goal: at_goal,
+                start_clearance: clearance,
+                ..EpisodeStats::default()
+            },
             prev_action: hold,
             prev_tips: Vec::new(),
             tip_vel: Vec::new(),
@@ -434,10 +454,22 @@ impl GraspEnv {
     }
 
     /// Makes the next [`GraspEnv::reset`] start the episode recorded as `origin` (same
-    /// stream): it re-draws that episode's object, orientation and goal.
+    /// stream): it re-draws that episode's object, orientation, start and goal.
     pub fn rewind_to(&mut self, origin: &EpisodeOrigin) {
         self.rng.set_word_pos(origin.rng_word_pos);
         self.resets = origin.episode;
+        if self.params.curriculum.is_some() {
+            self.start_limit = origin.start_limit;
+        }
+    }
+
+    /// Moves the start curriculum's frontier (m) for the following resets; ignored without
+    /// a curriculum (`EnvParams::curriculum`). [`VecEnv`](super::VecEnv) calls it as its
+    /// episodes succeed.
+    pub fn set_start_limit(&mut self, limit: f32) {
+        if self.params.curriculum.is_some() {
+            self.start_limit = Some(limit.min(self.params.hand_clearance));
+        }
     }
 
     /// The goal given with [`GraspEnv::set_goal`], if any.

@@ -6,6 +6,7 @@
 //! | `params.rs` | [`EnvParams`]: the task's numbers |
 //! | `hand_setup.rs` | [`HandSetup`]: hand, actuation, kinematics, observation layout |
 //! | `finger_actions.rs` | [`FingerActions`]: finger actions → joint targets |
+//! | `curriculum.rs` | [`StartCurriculum`], [`Frontier`]: start distances that grow with success |
 //! | `object_pool.rs` | [`ObjectPool`]: the prepared objects resets draw from |
 //! | `canonical.rs` | [`YawFrame`]: state canonicalisation about z |
 //! | `grasp_env.rs` | [`GraspEnv`]: one environment's reset and step |
@@ -17,6 +18,7 @@
 //! the learner reads the same definitions the actors write.
 
 mod canonical;
+mod curriculum;
 mod error;
 mod finger_actions;
 mod grasp_env;
@@ -27,6 +29,7 @@ mod scripted;
 mod vec_env;
 
 pub use canonical::YawFrame;
+pub use curriculum::{Frontier, StartCurriculum};
 pub use error::EnvError;
 pub use finger_actions::{FingerActions, Reach};
 pub use grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};

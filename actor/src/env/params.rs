@@ -4,7 +4,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use unidex_common::env::{Goal, ObsConfig, RewardParams};
 
-use super::{EnvError, FingerActions};
+use super::{EnvError, FingerActions, StartCurriculum};
 use crate::sim::{SimParams, TopDownSqueeze};
 
 /// Parameters of the grasping environment (§B.2, §C.1). Lengths in metres.
@@ -46,6 +46,11 @@ pub struct EnvParams {
     /// the hand about where it will hold. Evaluation environments always start at
     /// `hand_clearance`. Default `null`: always `hand_clearance`.
     pub near_clearance: Option<f32>,
+    /// When set, a reverse curriculum: open starts lie at most a frontier from the goal that
+    /// begins near it and moves out as the episodes started at its edge succeed, drawn between
+    /// `near_clearance` (0 when unset) and the frontier. Evaluation environments always start
+    /// at `hand_clearance`. Default `null`.
+    pub curriculum: Option<StartCurriculum>,
     /// The probability that an episode starts with the hand already at its goal grasp (root
     /// and joints) instead of away from it with the joints at zero: reference-state
     /// initialisation, so that a policy meets lifting before it can reach a grasp. Episodes
@@ -89,6 +94,7 @@ impl Default for EnvParams {
             hand_clearance: 0.1,
             approach: Approach::Above,
             near_clearance: None,
+            curriculum: None,
             start_at_goal: 0.0,
             action_smoothing: 1.0,
             finger_actions: FingerActions::Range,
@@ -119,6 +125,9 @@ impl EnvParams {
                 "near_clearance {near} is not a distance in [0, hand_clearance {}]",
                 self.hand_clearance
             )));
+        }
+        if let Some(c) = &self.curriculum {
+            c.validate(self.near_clearance.unwrap_or(0.0), self.hand_clearance)?;
         }
         if !(0.0..=1.0).contains(&self.start_at_goal) {
             return Err(EnvError::Params(format!(
@@ -204,7 +213,7 @@ mod tests {
         assert_eq!(p.drop_rotation, None);
         assert_eq!(p.action_smoothing, 1.0);
         assert_eq!(p.finger_actions, FingerActions::Range);
-        assert_eq!((p.approach, p.near_clearance), (Approach::Above, None));
+        assert_eq!((p.approach, p.near_clearance, p.curriculum), (Approach::Above, None, None));
         p.validate().unwrap();
     }
 

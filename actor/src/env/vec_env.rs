@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
+use super::curriculum::Frontier;
 use super::grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};
 use super::object_pool::ObjectPool;
 use super::{EnvError, EnvParams, HandSetup};
@@ -45,6 +46,8 @@ pub struct VecEnv {
     finished: Vec<EpisodeStats>,
     /// The last step's traces, one per env, while tracing is on.
     traces: Option<Vec<StepTrace>>,
+    /// The start curriculum's state (`EnvParams::curriculum`), shared by all the envs.
+    frontier: Option<Frontier>,
 }
 
 impl VecEnv {
@@ -56,6 +59,7 @@ impl VecEnv {
         params: EnvParams,
     ) -> Result<Self, EnvError> {
         params.validate()?;
+        let frontier = params.curriculum.clone().map(|c| Frontier::new(c, params.hand_clearance));
         let params = Arc::new(params);
         let mut envs: Vec<GraspEnv> = (0..n)
             .map(|i| GraspEnv::new(Arc::clone(&hand), Arc::clone(&pool), Arc::clone(&params), i as u64))
@@ -77,6 +81,7 @@ impl VecEnv {
             truncated: vec![false; n],
             finished: Vec::new(),
             traces: None,
+            frontier,
         })
     }
 
@@ -136,11 +141,35 @@ impl VecEnv {
             })
             .collect::<Result<_, EnvError>>()?;
         let (finished, traces): (Vec<_>, Vec<_>) = results.into_iter().unzip();
-        self.finished.extend(finished.into_iter().flatten());
+        let finished: Vec<EpisodeStats> = finished.into_iter().flatten().collect();
+        self.advance_curriculum(&finished);
+        self.finished.extend(finished);
         if tracing {
             self.traces = Some(traces.into_iter().flatten().collect());
         }
         Ok(())
+    }
+
+    /// Counts finished episodes that began away from the goal towards the frontier; when it
+    /// moves, the following resets of every env draw under the new one.
+    fn advance_curriculum(&mut self, finished: &[EpisodeStats]) {
+        let Some(frontier) = self.frontier.as_mut() else { return };
+        let mut moved = false;
+        for e in finished.iter().filter(|e| !e.started_at_goal && !e.sim_failure) {
+            moved |= frontier.record(e.start_clearance, e.success);
+        }
+        if moved {
+            let limit = frontier.limit();
+            for env in &mut self.envs {
+                env.set_start_limit(limit);
+            }
+            tracing::info!(frontier_m = limit, "start curriculum: the frontier moved out");
+        }
+    }
+
+    /// The start curriculum's frontier (m), if the task has one.
+    pub fn start_limit(&self) -> Option<f32> {
+        self.frontier.as_ref().map(Frontier::limit)
     }
 
     /// Keep (or stop keeping) a [`StepTrace`] of every env at every step.

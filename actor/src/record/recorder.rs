@@ -100,6 +100,7 @@ impl EnvRecorder {
             object: e.object().id.clone(),
             object_index: origin.object_index as u32,
             goal: e.goal_override().map(|g| (pose(&g.root_in_object), g.joints.clone())),
+            start_limit: origin.start_limit,
             state: state_record(e.state()),
         };
         let time_ns = self.t * self.step_ns;

@@ -172,6 +172,7 @@ fn replay_episode(
         rng_word_pos,
         episode: start.episode,
         object_index: start.object_index as usize,
+        start_limit: start.start_limit,
     });
     env.set_goal(
         start.goal.as_ref().map(|(p, joints)| Goal { root_in_object: isometry(p), joints: joints.clone() }),

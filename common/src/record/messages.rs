@@ -111,6 +111,10 @@ pub struct EpisodeStart {
     /// The goal grasp given to the environment, if one overrode the default: root pose in the
     /// object frame and 22 joint angles.
     pub goal: Option<(Pose, Vec<f32>)>,
+    /// The start curriculum's frontier at the reset (m), when the task has one: the start
+    /// distance was drawn under it. Absent in recordings without a curriculum.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_limit: Option<f32>,
     /// The state after the reset (object settled, hand above it).
     pub state: StateRecord,
 }

@@ -281,6 +281,8 @@ fn evaluation_environments_report_apart_and_a_checkpoint_rolls_out() {
     assert!(said.contains("nowhere") && said.contains("state.json"), "{said}");
     let out = unidex(&["env", "rollout", "--policy", "checkpoint"]);
     assert_eq!(out.status.code(), Some(2), "a checkpoint policy without --checkpoint is a usage error");
+    let out = unidex(&["env", "rollout", "--stochastic"]);
+    assert_eq!(out.status.code(), Some(2), "--stochastic without a checkpoint is a usage error");
 }
 
 #[test]

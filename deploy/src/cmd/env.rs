@@ -55,7 +55,7 @@ pub struct RolloutArgs {
     checkpoint: Option<PathBuf>,
     /// With `--policy checkpoint`: sample actions as the actors do in training, instead
     /// of acting with the mean (the deterministic policy, what an evaluation reports).
-    #[arg(long)]
+    #[arg(long, requires = "checkpoint")]
     stochastic: bool,
     /// Episodes to run (in total, over all environments).
     #[arg(long, default_value_t = 10)]

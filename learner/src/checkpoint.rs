@@ -12,10 +12,14 @@ use unidex_common::atomic_file::write_atomically;
 use unidex_common::policy::PpoConfig;
 
 /// Counters that continue across resumes.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
     /// Environment steps consumed.
     pub env_steps: u64,
+    /// The best evaluation success rate of a judged window so far, whose weights `best/`
+    /// holds (`null` until a window has a success).
+    #[serde(default)]
+    pub best_eval_success: Option<f64>,
 }
 
 /// What `state.json` holds: the preset's name and the configuration's hash (for people and

@@ -22,6 +22,13 @@ use unidex_common::policy::{PolicyDims, PpoConfig, math_pool};
 
 use crate::{Ppo, PpoBatch, Rollout, gae};
 
+/// Evaluation episodes each judgement of the best checkpoint reads: about a minute of the
+/// `cpu` preset's 8 evaluation environments.
+pub const BEST_EVAL_WINDOW: u64 = 64;
+
+/// The best checkpoint's folder inside the checkpoint directory.
+pub const BEST_DIR: &str = "best";
+
 /// How the learner runs.
 #[derive(Clone, Debug)]
 pub struct TrainerConfig {
@@ -57,6 +64,8 @@ pub struct Trainer {
     counters: Counters,
     pending: Vec<RolloutChunk>,
     pending_samples: usize,
+    /// Evaluation episodes since the last judgement of the best checkpoint.
+    eval_window: EpisodeTally,
     actors: BTreeSet<String>,
     refused: u64,
     stale: u64,
@@ -93,6 +102,7 @@ impl Trainer {
             counters,
             pending: Vec::new(),
             pending_samples: 0,
+            eval_window: EpisodeTally::default(),
             actors: BTreeSet::new(),
             refused: 0,
             stale: 0,
@@ -171,6 +181,7 @@ impl Trainer {
         m.actors = self.actors.len();
         (m.episodes, m.success_rate, m.episode_return) = summary.training.figures();
         (m.eval_episodes, m.eval_success_rate, m.eval_episode_return) = summary.eval.figures();
+        self.eval_window.merge(&summary.eval);
         m.reward_terms = RewardTerms::NAMES
             .iter()
             .zip(summary.term_sums)
@@ -192,15 +203,38 @@ impl Trainer {
     /// Writes a checkpoint (atomically) if a directory is set.
     pub fn checkpoint(&self) -> anyhow::Result<()> {
         let Some(dir) = &self.cfg.checkpoint_dir else { return Ok(()) };
-        Checkpoint {
+        self.snapshot()?.save(dir)?;
+        tracing::info!(dir = %dir.display(), version = self.version(), "checkpoint written");
+        Ok(())
+    }
+
+    /// Judges the evaluation episodes gathered since the last judgement once there are
+    /// [`BEST_EVAL_WINDOW`]: a success rate above the best so far becomes the best, and the
+    /// current weights a whole checkpoint in `checkpoint_dir/best` (`env rollout --policy
+    /// checkpoint --checkpoint D/best` acts with it). PPO can lose a grasp it had minutes
+    /// before (`BENCHMARKS.md`, "Eighth session"); the last checkpoint alone would keep only
+    /// what the run ended with. The window's episodes were played by the few versions before
+    /// the one written.
+    pub fn keep_best(&mut self) -> anyhow::Result<()> {
+        let Some(rate) = self.eval_window.judge(BEST_EVAL_WINDOW) else { return Ok(()) };
+        if rate <= self.counters.best_eval_success.unwrap_or(0.0) {
+            return Ok(());
+        }
+        self.counters.best_eval_success = Some(rate);
+        let Some(dir) = &self.cfg.checkpoint_dir else { return Ok(()) };
+        let best = dir.join(BEST_DIR);
+        self.snapshot()?.save(&best)?;
+        tracing::info!(dir = %best.display(), version = self.version(), eval_success = rate, "best checkpoint written");
+        Ok(())
+    }
+
+    fn snapshot(&self) -> anyhow::Result<Checkpoint> {
+        Ok(Checkpoint {
             config: self.cfg.ppo.clone(),
             counters: self.counters.clone(),
             weights: self.ppo.policy().to_safetensors()?,
             optimizer: self.ppo.optimizer_to_safetensors()?,
-        }
-        .save(dir)?;
-        tracing::info!(dir = %dir.display(), version = self.version(), "checkpoint written");
-        Ok(())
+        })
     }
 
     /// Whether `max_updates` is reached.
@@ -226,6 +260,23 @@ struct EpisodeTally {
 }
 
 impl EpisodeTally {
+    fn merge(&mut self, other: &EpisodeTally) {
+        self.episodes += other.episodes;
+        self.successes += other.successes;
+        self.return_sum += other.return_sum;
+    }
+
+    /// The success rate once `window` episodes are counted, emptying the tally: windows do
+    /// not overlap, so one lucky streak is judged once.
+    fn judge(&mut self, window: u64) -> Option<f64> {
+        if self.episodes < window.max(1) {
+            return None;
+        }
+        let rate = self.successes as f64 / self.episodes as f64;
+        *self = Self::default();
+        Some(rate)
+    }
+
     fn add(&mut self, episodes: &[EpisodeSummary]) {
         for e in episodes {
             self.episodes += 1;
@@ -337,6 +388,7 @@ pub fn run(
             if trainer.cfg.checkpoint_every > 0 && m.updates % trainer.cfg.checkpoint_every == 0 {
                 trainer.checkpoint()?;
             }
+            trainer.keep_best()?;
         } else if last_publish.elapsed() > republish {
             publish_weights(trainer)?;
             last_publish = Instant::now();
@@ -344,4 +396,24 @@ pub fn run(
     }
     trainer.checkpoint()?;
     Ok(trainer.version())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tally(episodes: u64, successes: u64) -> EpisodeTally {
+        EpisodeTally { episodes, successes, return_sum: 0.0 }
+    }
+
+    #[test]
+    fn the_best_window_is_judged_once_full_and_then_starts_over() {
+        let mut w = EpisodeTally::default();
+        w.merge(&tally(40, 30));
+        assert_eq!(w.judge(64), None, "not full yet");
+        w.merge(&tally(40, 10));
+        assert_eq!(w.judge(64), Some(0.5), "the whole window, not its lucky first part");
+        assert_eq!((w.episodes, w.successes), (0, 0));
+        assert_eq!(w.judge(64), None, "a fresh window");
+    }
 }

@@ -213,7 +213,7 @@ mod tests {
         assert_eq!(p.drop_rotation, None);
         assert_eq!(p.action_smoothing, 1.0);
         assert_eq!(p.finger_actions, FingerActions::Range);
-        assert_eq!((p.approach, p.near_clearance, p.curriculum), (Approach::Above, None, None));
+        assert_eq!((p.approach, p.near_clearance, &p.curriculum), (Approach::Above, None, &None));
         p.validate().unwrap();
     }
 

@@ -99,7 +99,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let c = Checkpoint {
             config: PpoConfig::smoke(),
-            counters: Counters { env_steps: 42 },
+            counters: Counters { env_steps: 42, best_eval_success: Some(0.75) },
             weights: vec![1, 2, 3],
             optimizer: vec![4],
         };

@@ -141,21 +141,22 @@ impl VecEnv {
             })
             .collect::<Result<_, EnvError>>()?;
         let (finished, traces): (Vec<_>, Vec<_>) = results.into_iter().unzip();
-        let finished: Vec<EpisodeStats> = finished.into_iter().flatten().collect();
-        self.advance_curriculum(&finished);
-        self.finished.extend(finished);
+        let before = self.finished.len();
+        self.finished.extend(finished.into_iter().flatten());
+        self.advance_curriculum(before);
         if tracing {
             self.traces = Some(traces.into_iter().flatten().collect());
         }
         Ok(())
     }
 
-    /// Counts finished episodes that began away from the goal towards the frontier; when it
-    /// moves, the following resets of every env draw under the new one.
-    fn advance_curriculum(&mut self, finished: &[EpisodeStats]) {
+    /// Counts the episodes finished since index `from` of the finished list that began away
+    /// from the goal towards the frontier; when it moves, the following resets of every env
+    /// draw under the new one.
+    fn advance_curriculum(&mut self, from: usize) {
         let Some(frontier) = self.frontier.as_mut() else { return };
         let mut moved = false;
-        for e in finished.iter().filter(|e| !e.started_at_goal && !e.sim_failure) {
+        for e in self.finished[from..].iter().filter(|e| !e.started_at_goal && !e.sim_failure) {
             moved |= frontier.record(e.start_clearance, e.success);
         }
         if moved {

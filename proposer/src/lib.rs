@@ -70,7 +70,7 @@ pub use energy::{Energy, EnergyTerms, EnergyWeights, Workspace};
 pub use error::ProposerError;
 pub use hand::SynthHand;
 pub use init::{InitParams, Initializer};
-pub use object::{SceneObject, SurfaceDistance};
+pub use object::{ContactNormal, SceneObject, SurfaceDistance};
 pub use run::{ObjectOutcome, SynthObserver, synthesize_into};
 pub use settle::SettleParams;
 pub use state::{HandState, Tangent};

@@ -49,6 +49,14 @@ pub fn bundled_box() -> SceneObject {
     SceneObject::new(&mesh, &cloud, Translation3::new(0.0, 0.0, f64::from(lift)).into()).unwrap()
 }
 
+/// The first procedural ball with this radius, resting on the table at the origin.
+pub fn bundled_ball(radius: f32) -> SceneObject {
+    let mesh = canonicalize(&Category::Sphere.generate(0, 0).unwrap()).unwrap().scaled(radius);
+    let cloud = sample_surface(&mesh, &SamplingParams::default(), 0).unwrap();
+    let lift = -mesh.vertices.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+    SceneObject::new(&mesh, &cloud, Translation3::new(0.0, 0.0, f64::from(lift)).into()).unwrap()
+}
+
 /// A random root pose and joints uniform in their limits.
 pub fn random_state(model: &HandModel, rng: &mut impl Rng) -> HandState {
     HandState {

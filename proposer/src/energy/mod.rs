@@ -28,7 +28,7 @@ use unidex_common::hand::HandError;
 use crate::chain::LinkForces;
 use crate::error::ProposerError;
 use crate::hand::SynthHand;
-use crate::object::SceneObject;
+use crate::object::{ContactNormal, SceneObject};
 use crate::state::{HandState, Tangent};
 
 pub use self_penetration::SELF_PENETRATION_DISTANCE;
@@ -60,7 +60,7 @@ impl Default for EnergyWeights {
 /// The unweighted terms of one evaluation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EnergyTerms {
-    /// ‖Σ nᵢ‖² + ‖Σ nᵢ × (xᵢ − c)‖²: the net wrench of the unit contact normals.
+    /// ‖Σ nᵢ‖² + ‖Σ nᵢ × (xᵢ − c)‖²: the net wrench of the unit contact (shading) normals.
     pub fc: f64,
     /// Σ |signed distance of each contact to the object| (m).
     pub dis: f64,
@@ -101,7 +101,7 @@ pub struct Workspace {
     forces: LinkForces,
     points: Vec<Point3<f64>>,
     grads: Vec<Vector3<f64>>,
-    normals: Vec<Vector3<f64>>,
+    normals: Vec<ContactNormal>,
     penetration: penetration::Scratch,
 }
 
@@ -151,8 +151,10 @@ impl<'a> Energy<'a> {
     /// [`SynthHand::contact_pool`]); `grad`, when given, is overwritten with the gradient of
     /// the weighted total with respect to `state`.
     ///
-    /// The contact normals of E_fc are held fixed in the gradient, as in DexGraspNet: a mesh's
-    /// normal is piecewise constant, and its change across edges is no direction to follow.
+    /// E_fc reads the object's shading normals ([`SceneObject::contact`]), which turn as a
+    /// contact slides over a curved surface: a mesh's face normals are piecewise constant, so
+    /// held fixed (as in DexGraspNet) they leave the net force of a ball's contacts without a
+    /// gradient.
     pub fn evaluate(
         &self,
         state: &HandState,

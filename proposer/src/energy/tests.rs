@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::*;
 use crate::init::{InitParams, Initializer};
-use crate::test_support::{cuboid_object, random_state, tangent_basis};
+use crate::test_support::{bundled_ball, cuboid_object, random_state, tangent_basis};
 
 /// Weights that keep only the term `pick` selects.
 fn only(pick: fn(&mut EnergyWeights) -> &mut f64) -> EnergyWeights {
@@ -83,6 +83,24 @@ fn force_closure_gradient() {
     let fc = check_gradient(&hand, &object, only(|w| &mut w.fc), |t| t.fc, &state, &contacts, 1e-5, 1e-4);
     // Four parallel normals: the net force alone is ‖4 ẑ‖² = 16.
     assert!(fc > 16.0, "{fc}");
+}
+
+/// On a ball the contact normals exert no torque, so E_fc's whole gradient comes through the
+/// normals turning as the contacts slide (the shading normals of [`SceneObject::contact`]).
+/// The mesh is queried in f32, hence the looser tolerance.
+#[test]
+fn force_closure_gradient_on_a_ball() {
+    let hand = SynthHand::shadow_hand().unwrap();
+    let object = bundled_ball(0.06);
+    let init = Initializer::new(&hand, InitParams::default()).unwrap();
+    let rng = &mut ChaCha8Rng::seed_from_u64(3);
+    let n = hand.contact_pool().len();
+    for _ in 0..3 {
+        let state = init.sample(&object, rng);
+        let contacts: Vec<usize> = (0..4).map(|_| rand::Rng::random_range(rng, 0..n)).collect();
+        let fc = check_gradient(&hand, &object, only(|w| &mut w.fc), |t| t.fc, &state, &contacts, 1e-6, 5e-3);
+        assert!(fc > 0.0);
+    }
 }
 
 #[test]

@@ -30,8 +30,9 @@ pub struct WorkerConfig {
     pub envs: usize,
     /// Evaluation environments stepped beside them with the policy's mean action: their
     /// episodes go to the learner as `eval_episodes` (its `eval_success_rate`), never into the
-    /// samples. They start every episode the full `hand_clearance` from the goal
-    /// (`start_at_goal`, `near_clearance` and `curriculum` do not apply).
+    /// samples. They start every episode outside the grasp, over the task's whole range of
+    /// distances (`start_at_goal` and the curriculum's frontier do not apply; see
+    /// `eval_params`).
     pub eval_envs: usize,
     /// The environments' parameters; the observation's cloud size is taken from the learner's
     /// configuration when the first weights arrive.
@@ -187,12 +188,16 @@ fn take(acting: &mut Acting, w: &WeightsMsg) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The parameters of an actor's evaluation environments: the task as given, every episode
-/// started the full `hand_clearance` from the goal, their own seeds.
+/// The parameters of an actor's evaluation environments: the task as given, their own seeds,
+/// every episode started outside the grasp, over the task's whole range of starts: between
+/// `near_clearance` (0 under a curriculum, which ends there) and `hand_clearance`, or at
+/// `hand_clearance` when that is the only start the task has. The task and the physics are
+/// otherwise deterministic, so a single start would judge each weight version on one
+/// trajectory: a rate over versions, not over starts.
 fn eval_params(params: &EnvParams) -> EnvParams {
     EnvParams {
         start_at_goal: 0.0,
-        near_clearance: None,
+        near_clearance: params.near_clearance.or(params.curriculum.as_ref().map(|_| 0.0)),
         curriculum: None,
         seed: params.seed ^ EVAL_SEED,
         ..params.clone()
@@ -315,4 +320,26 @@ fn collect(
     }
     c.clouds = objects.clouds;
     Ok(c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::StartCurriculum;
+
+    /// Evaluation keeps the task's range of starts, ends a curriculum at its last range, and
+    /// never starts in the grasp.
+    #[test]
+    fn evaluation_starts_over_the_whole_range() {
+        let task = EnvParams { start_at_goal: 0.5, ..EnvParams::default() };
+        let fixed = eval_params(&task);
+        assert_eq!((fixed.start_at_goal, fixed.near_clearance), (0.0, None));
+        assert_ne!(fixed.seed, task.seed);
+
+        let mixture = eval_params(&EnvParams { near_clearance: Some(0.02), ..task.clone() });
+        assert_eq!(mixture.near_clearance, Some(0.02));
+
+        let curriculum = eval_params(&EnvParams { curriculum: Some(StartCurriculum::default()), ..task });
+        assert_eq!((curriculum.near_clearance, curriculum.curriculum), (Some(0.0), None));
+    }
 }

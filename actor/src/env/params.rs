@@ -43,13 +43,13 @@ pub struct EnvParams {
     pub approach: Approach,
     /// When set, each start outside the grasp lies a distance drawn uniformly between this
     /// and `hand_clearance` from the goal (m): a curriculum by mixture, whose near starts close
-    /// the hand about where it will hold. Evaluation environments always start at
-    /// `hand_clearance`. Default `null`: always `hand_clearance`.
+    /// the hand about where it will hold. Evaluation environments draw from the same range.
+    /// Default `null`: always `hand_clearance`.
     pub near_clearance: Option<f32>,
     /// When set, a reverse curriculum: open starts lie at most a frontier from the goal that
     /// begins near it and moves out as the episodes started at its edge succeed, drawn between
-    /// `near_clearance` (0 when unset) and the frontier. Evaluation environments always start
-    /// at `hand_clearance`. Default `null`.
+    /// `near_clearance` (0 when unset) and the frontier. Evaluation environments draw from the
+    /// curriculum's last range, `near_clearance` (or 0) to `hand_clearance`. Default `null`.
     pub curriculum: Option<StartCurriculum>,
     /// The probability that an episode starts with the hand already at its goal grasp (root
     /// and joints) instead of away from it with the joints at zero: reference-state

@@ -244,7 +244,7 @@ impl SceneObject {
             return None;
         }
         let b = n.location.barycentric_coordinates()?;
-        let corners = part.corners[t].map(|c| convert::<_, Vector3<f64>>(c));
+        let corners = part.corners[t].map(convert::<_, Vector3<f64>>);
         let tri = part.mesh.triangle(n.triangle);
         let v = [tri.a, tri.b, tri.c].map(|p| convert::<_, Point3<f64>>(point_from_glam(p)));
         let m: Vector3<f64> = (0..3).map(|i| corners[i] * f64::from(b[i])).sum();

@@ -41,20 +41,23 @@ pub fn cuboid_object(half: [f32; 3], pose: Isometry3<f64>) -> SceneObject {
     SceneObject::new(&mesh, &cloud, pose).unwrap()
 }
 
-/// The first bundled box at 8 cm, resting on the table in its canonical orientation.
-pub fn bundled_box() -> SceneObject {
-    let mesh = canonicalize(&Category::Box.generate(0, 0).unwrap()).unwrap().scaled(0.08);
+/// The first bundled object of `category` at bounding radius `scale`, resting on the table at
+/// the origin in its canonical orientation.
+pub fn bundled(category: Category, scale: f32) -> SceneObject {
+    let mesh = canonicalize(&category.generate(0, 0).unwrap()).unwrap().scaled(scale);
     let cloud = sample_surface(&mesh, &SamplingParams::default(), 0).unwrap();
     let lift = -mesh.vertices.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
     SceneObject::new(&mesh, &cloud, Translation3::new(0.0, 0.0, f64::from(lift)).into()).unwrap()
 }
 
-/// The first procedural ball with this radius, resting on the table at the origin.
+/// The first bundled box at 8 cm.
+pub fn bundled_box() -> SceneObject {
+    bundled(Category::Box, 0.08)
+}
+
+/// The first procedural ball with this radius.
 pub fn bundled_ball(radius: f32) -> SceneObject {
-    let mesh = canonicalize(&Category::Sphere.generate(0, 0).unwrap()).unwrap().scaled(radius);
-    let cloud = sample_surface(&mesh, &SamplingParams::default(), 0).unwrap();
-    let lift = -mesh.vertices.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
-    SceneObject::new(&mesh, &cloud, Translation3::new(0.0, 0.0, f64::from(lift)).into()).unwrap()
+    bundled(Category::Sphere, radius)
 }
 
 /// A random root pose and joints uniform in their limits.

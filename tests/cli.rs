@@ -356,7 +356,7 @@ fn synth_writes_the_documented_dataset_and_resumes() {
     assert_eq!(summary["valid_fraction"].as_f64(), Some(valid as f64 / 2.0));
     assert_eq!(summary["per_category"]["box"]["optimised"].as_u64(), Some(2));
     assert_eq!(summary["q1"]["count"].as_u64(), Some(2));
-    for term in ["fc", "dis", "pen", "tpen", "joints", "spen"] {
+    for term in ["fc", "dis", "pen", "tpen", "joints", "spen", "hpen"] {
         assert!(summary["energy_terms_mean"][term].as_f64().is_some_and(f64::is_finite), "{term}: {summary}");
     }
 

@@ -340,7 +340,8 @@ mod tests {
             [0.03, 0.04, 0.05],
             Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.05), UnitQuaternion::identity()),
         );
-        let weights = EnergyWeights { fc: 0.0, dis: 1.0, pen: 0.0, tpen: 0.0, joints: 1.0, spen: 0.0 };
+        let weights =
+            EnergyWeights { fc: 0.0, dis: 1.0, pen: 0.0, tpen: 0.0, joints: 1.0, spen: 0.0, hpen: 0.0 };
         let energy = Energy::new(&hand, &object, weights);
         let init = Initializer::new(&hand, InitParams::default()).unwrap();
         let model = hand.model();

@@ -13,7 +13,7 @@
 //! | `q1` | f32 | N | the ε-metric Q1 (`common::metrics::q1`) |
 //! | `penetration` | f32 | N | deepest object surface point inside the hand (m) |
 //! | `displacement` | f32 | N×6 | object displacement per gravity direction (m; +x, −x, +y, −y, +z, −z) |
-//! | `energy` | f32 | N×6 | the final unweighted energy terms fc, dis, pen, tpen, joints, spen |
+//! | `energy` | f32 | N×7 | the final unweighted energy terms fc, dis, pen, tpen, joints, spen, hpen ([`EnergyTerms::NAMES`](crate::EnergyTerms::NAMES)) |
 //!
 //! and string metadata: `format` ([`FORMAT`]), `object_id`, `category`, `scale` (m), `seed`,
 //! `joint_names` (JSON list) and `config` (the synthesis parameters as JSON). The world is
@@ -32,10 +32,12 @@ use serde::{Deserialize, Serialize};
 
 use unidex_common::atomic_file::{is_temporary, write_atomically};
 
+use crate::energy::TERM_COUNT;
 use crate::error::ProposerError;
 
 /// The `format` metadata of the files this module writes.
-pub const FORMAT: &str = "unidex-grasps/1";
+/// Version 2 added the seventh energy term, hpen.
+pub const FORMAT: &str = "unidex-grasps/2";
 
 /// The tensor names of a dataset file, in the order of the table in the module docs.
 pub const TENSORS: [&str; 9] = [
@@ -72,8 +74,8 @@ pub struct GraspRecord {
     pub penetration: f32,
     /// Object displacement per gravity direction (m).
     pub displacement: [f32; 6],
-    /// Final unweighted energy terms: fc, dis, pen, tpen, joints, spen.
-    pub energy: [f32; 6],
+    /// Final unweighted energy terms, in [`EnergyTerms::NAMES`](crate::EnergyTerms::NAMES) order.
+    pub energy: [f32; TERM_COUNT],
 }
 
 /// The grasps of one object instance: the content of one file.
@@ -166,7 +168,7 @@ impl ObjectGrasps {
             (Dtype::F32, vector(&|g| g.q1)),
             (Dtype::F32, vector(&|g| g.penetration)),
             (Dtype::F32, floats(6, &|g| g.displacement.to_vec())),
-            (Dtype::F32, floats(6, &|g| g.energy.to_vec())),
+            (Dtype::F32, floats(TERM_COUNT, &|g| g.energy.to_vec())),
         ];
         let views = TENSORS
             .iter()
@@ -216,7 +218,7 @@ impl ObjectGrasps {
 
         let n = tensors.tensor("valid").map_err(bad)?.shape().first().copied().unwrap_or(0);
         let dof = joint_names.len();
-        let widths = [Some(3), Some(4), Some(dof), Some(7), None, None, None, Some(6), Some(6)];
+        let widths = [Some(3), Some(4), Some(dof), Some(7), None, None, None, Some(6), Some(TERM_COUNT)];
         let mut columns: Vec<Vec<f32>> = Vec::with_capacity(TENSORS.len());
         let mut valid = Vec::new();
         for (&name, width) in TENSORS.iter().zip(widths) {
@@ -255,7 +257,7 @@ impl ObjectGrasps {
                 q1: columns[5][i],
                 penetration: columns[6][i],
                 displacement: array(row(7, i, 6)),
-                energy: array(row(8, i, 6)),
+                energy: array(row(8, i, TERM_COUNT)),
             })
             .collect();
         Ok(Self {
@@ -341,7 +343,7 @@ mod tests {
             q1: 0.1 * k,
             penetration: 0.0005,
             displacement: [0.001; 6],
-            energy: [1.0, 2.0, 3.0, 4.0, 5.0, k],
+            energy: [1.0, 2.0, 3.0, 4.0, 5.0, k, 7.0],
         };
         ObjectGrasps {
             object_id: "box-000-s0.08".into(),

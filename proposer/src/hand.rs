@@ -1,5 +1,6 @@
 //! The hand as grasp synthesis sees it: its kinematic chain, the contact candidates, the
-//! self-penetration keypoints and its collision primitives, split per link.
+//! self-penetration keypoints, its collision primitives split per link, and its fingers as
+//! chains of balls.
 
 use nalgebra::{Isometry3, Point3, convert};
 use unidex_common::hand::{HandModel, HandPoints, HandSdf, LinkPoint, Primitive};
@@ -17,6 +18,21 @@ pub struct SynthHand {
     contact_pool: Vec<LinkPoint>,
     keypoints: Vec<LinkPoint>,
     link_shapes: Vec<LinkShapes>,
+    balls: Vec<LinkBall>,
+}
+
+/// A ball fixed to a link: the hand's spheres and capsules are unions of such balls (a
+/// capsule is the set of balls centred on its segment), sampled along each segment at most one
+/// radius apart, so the union of the samples dips under the capsule's surface by at most
+/// 13 % of its radius.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LinkBall {
+    /// Index of the link.
+    pub link: usize,
+    /// Centre in the link frame (m).
+    pub center: Point3<f64>,
+    /// Radius (m).
+    pub radius: f64,
 }
 
 /// One link's collision primitives: their own signed distance, so a penetrating object point
@@ -59,12 +75,19 @@ impl SynthHand {
                 radius: radius as f32,
             });
         }
+        let balls = model
+            .links
+            .iter()
+            .enumerate()
+            .flat_map(|(link, l)| l.collision.iter().flat_map(move |p| primitive_balls(link, p)))
+            .collect();
         Ok(Self {
             chain: HandChain::new(&model),
             coupling: Coupling::new(&model)?,
             contact_pool,
             keypoints: points.keypoints.clone(),
             link_shapes,
+            balls,
             model,
         })
     }
@@ -108,6 +131,27 @@ impl SynthHand {
 
     pub(crate) fn link_shapes(&self) -> &[LinkShapes] {
         &self.link_shapes
+    }
+
+    /// The balls of the hand's spheres and capsules: the fingers and the thumb, where a hand
+    /// can thread an object. Boxes, cylinders and hulls (the ShadowHand's palm) have none.
+    pub(crate) fn balls(&self) -> &[LinkBall] {
+        &self.balls
+    }
+}
+
+/// The balls whose union is (a sampling of) primitive `p` of `link`; none for primitives
+/// other than spheres and capsules.
+fn primitive_balls(link: usize, p: &Primitive) -> Vec<LinkBall> {
+    match *p {
+        Primitive::Sphere { center, radius } => vec![LinkBall { link, center, radius }],
+        Primitive::Capsule { a, b, radius } => {
+            let intervals = ((b - a).norm() / radius).ceil().max(1.0) as usize;
+            (0..=intervals)
+                .map(|i| LinkBall { link, center: a + (b - a) * (i as f64 / intervals as f64), radius })
+                .collect()
+        }
+        Primitive::Cuboid { .. } | Primitive::Cylinder { .. } | Primitive::ConvexHull { .. } => Vec::new(),
     }
 }
 

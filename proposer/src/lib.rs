@@ -13,7 +13,7 @@
 //! | [`hand`] | [`SynthHand`]: the hand's contact pool, keypoints and per-link primitives |
 //! | [`object`] | [`SceneObject`]: the settled object's signed distance and surface points |
 //! | [`settle`] | [`settle()`](settle::settle): the object dropped and come to rest in rapier, [`SettleParams`] |
-//! | [`energy`] | [`Energy`]: eq. 1's six terms and their gradient, [`EnergyWeights`] |
+//! | [`energy`] | [`Energy`]: eq. 1's six terms, E_hpen and their gradient, [`EnergyWeights`] |
 //! | [`init`] | [`Initializer`]: starting grasps above the object, [`InitParams`] |
 //! | [`anneal`] | [`Annealer`]: RMSProp steps with Metropolis acceptance, [`AnnealParams`] |
 //! | [`validate`] | [`Validator`]: six gravity directions in rapier and the penetration limit |

@@ -178,7 +178,7 @@ impl Synthesizer {
             q1: self.quality(object, pose, h, verdict.penetration)?,
             penetration: verdict.penetration,
             displacement: verdict.displacements,
-            energy: [terms.fc, terms.dis, terms.pen, terms.tpen, terms.joints, terms.spen].map(|v| v as f32),
+            energy: terms.values().map(|v| v as f32),
         })
     }
 

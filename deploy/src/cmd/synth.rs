@@ -14,6 +14,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde_json::{Value, json};
 use unidex_actor::env::ObjectPool;
 use unidex_common::objects::{DecompositionCache, Manifest, ManifestEntry, ObjectParams, Split, bundled_set};
+use unidex_proposer::EnergyTerms;
 use unidex_proposer::dataset::ObjectGrasps;
 use unidex_proposer::{
     ObjectOutcome, ProposerError, SynthHand, SynthObserver, SynthParams, SynthProgress, Synthesizer,
@@ -218,8 +219,7 @@ fn summary(outcomes: &[ObjectOutcome], out: &Path, seconds: f64, threads: usize)
             )
         })
         .collect();
-    let term_names = ["fc", "dis", "pen", "tpen", "joints", "spen"];
-    let energy_mean: serde_json::Map<String, Value> = term_names
+    let energy_mean: serde_json::Map<String, Value> = EnergyTerms::NAMES
         .iter()
         .enumerate()
         .map(|(k, name)| {

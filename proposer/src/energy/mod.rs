@@ -1,11 +1,13 @@
 //! The grasp energy of §A, eq. 1:
 //! E = E_fc + w_dis·E_dis + w_pen·E_pen + w_tpen·E_tpen + w_joints·E_joints + w_spen·E_spen,
-//! with its gradient with respect to the whole [`HandState`].
+//! plus one term of ours, w_hpen·E_hpen (the fingers inside the object: `hand_penetration.rs`
+//! says why; `w_hpen = 0` is eq. 1), with its gradient with respect to the whole [`HandState`].
 //!
 //! | file | terms |
 //! |---|---|
 //! | `contact.rs` | E_fc (force closure) and E_dis (contact distance): both read the contacts' projections |
 //! | `penetration.rs` | E_pen: object surface points inside the hand |
+//! | `hand_penetration.rs` | E_hpen: the hand's finger balls inside the object |
 //! | `table.rs` | E_tpen: the hand below the table plane z = 0 |
 //! | `self_penetration.rs` | E_spen: keypoints of different fingers closer than 2 cm |
 //! | `limits.rs` | E_joints: joint-limit violation |
@@ -16,6 +18,7 @@
 //! [`HandChain::pull_back`]: crate::chain::HandChain::pull_back
 
 mod contact;
+mod hand_penetration;
 mod limits;
 mod penetration;
 mod self_penetration;
@@ -33,7 +36,8 @@ use crate::state::{HandState, Tangent};
 
 pub use self_penetration::SELF_PENETRATION_DISTANCE;
 
-/// The weights of eq. 1. Defaults are UniDexGrasp's (DexGraspNet's plus the table term).
+/// The weights of eq. 1 and of E_hpen. Defaults are UniDexGrasp's (DexGraspNet's plus the
+/// table term); E_hpen's is E_pen's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct EnergyWeights {
@@ -49,11 +53,14 @@ pub struct EnergyWeights {
     pub joints: f64,
     /// On E_spen (per m of keypoint overlap). Default 10.
     pub spen: f64,
+    /// On E_hpen (per m of finger-ball depth inside the object, summed over the balls); not
+    /// in eq. 1, which 0 restores. Default 100, as `pen`.
+    pub hpen: f64,
 }
 
 impl Default for EnergyWeights {
     fn default() -> Self {
-        Self { fc: 1.0, dis: 100.0, pen: 100.0, tpen: 40.0, joints: 1.0, spen: 10.0 }
+        Self { fc: 1.0, dis: 100.0, pen: 100.0, tpen: 40.0, joints: 1.0, spen: 10.0, hpen: 100.0 }
     }
 }
 
@@ -72,10 +79,25 @@ pub struct EnergyTerms {
     pub joints: f64,
     /// Σ over ordered keypoint pairs of max(0, 0.02 − distance) (m).
     pub spen: f64,
+    /// Σ over the hand's finger balls of their depth inside the object (m).
+    pub hpen: f64,
 }
 
+/// How many terms the energy has.
+pub const TERM_COUNT: usize = 7;
+
 impl EnergyTerms {
-    /// The weighted sum, eq. 1.
+    /// The terms' names, in the order of [`EnergyTerms::values`]: the columns of a dataset
+    /// file's `energy` tensor and the keys of the synthesis summary.
+    pub const NAMES: [&'static str; TERM_COUNT] = ["fc", "dis", "pen", "tpen", "joints", "spen", "hpen"];
+
+    /// The terms in the order of [`EnergyTerms::NAMES`].
+    #[must_use]
+    pub fn values(&self) -> [f64; TERM_COUNT] {
+        [self.fc, self.dis, self.pen, self.tpen, self.joints, self.spen, self.hpen]
+    }
+
+    /// The weighted sum, eq. 1 plus E_hpen.
     #[must_use]
     pub fn total(&self, w: &EnergyWeights) -> f64 {
         w.fc * self.fc
@@ -84,6 +106,7 @@ impl EnergyTerms {
             + w.tpen * self.tpen
             + w.joints * self.joints
             + w.spen * self.spen
+            + w.hpen * self.hpen
     }
 }
 
@@ -195,6 +218,7 @@ impl<'a> Energy<'a> {
             &mut ws.forces,
             &mut ws.penetration,
         )?;
+        let hpen = hand_penetration::hand_penetration(hand, self.object, &ws.poses, w.hpen, &mut ws.forces);
         let tpen = table::table_penetration(hand.model(), &ws.poses, w.tpen, &mut ws.forces);
 
         let keypoints = hand.keypoints().iter().copied();
@@ -211,7 +235,7 @@ impl<'a> Energy<'a> {
             }
             None => limits::joint_limits(hand.model(), &state.joints, w.joints, None),
         };
-        Ok(EnergyTerms { fc, dis, pen, tpen, joints, spen })
+        Ok(EnergyTerms { fc, dis, pen, tpen, joints, spen, hpen })
     }
 }
 

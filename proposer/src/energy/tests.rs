@@ -4,14 +4,15 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use unidex_common::objects::Category;
 
 use super::*;
 use crate::init::{InitParams, Initializer};
-use crate::test_support::{bundled_ball, cuboid_object, random_state, tangent_basis};
+use crate::test_support::{bundled_at, bundled_ball, cuboid_object, random_state, tangent_basis};
 
 /// Weights that keep only the term `pick` selects.
 fn only(pick: fn(&mut EnergyWeights) -> &mut f64) -> EnergyWeights {
-    let mut w = EnergyWeights { fc: 0.0, dis: 0.0, pen: 0.0, tpen: 0.0, joints: 0.0, spen: 0.0 };
+    let mut w = EnergyWeights { fc: 0.0, dis: 0.0, pen: 0.0, tpen: 0.0, joints: 0.0, spen: 0.0, hpen: 0.0 };
     *pick(&mut w) = 1.0;
     w
 }
@@ -163,6 +164,43 @@ fn penetration_is_zero_far_away_and_positive_inside() {
 }
 
 #[test]
+fn hand_penetration_gradient() {
+    let hand = SynthHand::shadow_hand().unwrap();
+    let (object, state) = finger_in_box(&hand);
+    let hpen = check_gradient(&hand, &object, only(|w| &mut w.hpen), |t| t.hpen, &state, &[0], 1e-5, 2e-2);
+    assert!(hpen > 0.0);
+}
+
+/// The index finger pushed through a ball, its tip at the centre: the object's points inside
+/// the finger lie all around it, and E_pen's pulls nearly cancel, while E_hpen measures the
+/// finger the whole way in and its gradient steps take it out.
+#[test]
+fn a_finger_through_a_ball_is_pushed_out() {
+    let hand = SynthHand::shadow_hand().unwrap();
+    let state = palm_down(Vector3::new(0.0, 0.0, 0.3), vec![0.0; hand.chain().dof()]);
+    let mut poses = vec![Isometry3::identity(); hand.chain().link_count()];
+    hand.chain().forward(&state, &mut poses).unwrap();
+    let tip = poses[hand.model().link_index("ffdistal").unwrap()] * nalgebra::Point3::new(0.0, 0.0, 0.02);
+    let ball = bundled_at(Category::Sphere, 0.03, tip);
+    let ws = &mut Workspace::new(&hand);
+    let energy = Energy::new(&hand, &ball, only(|w| &mut w.hpen));
+    let depth = |s: &HandState, ws: &mut Workspace| energy.evaluate(s, &[0], ws, None).unwrap().hpen;
+    let start = depth(&state, ws);
+    // Several finger balls, the deepest 3 cm in.
+    assert!(start > 0.05, "{start}");
+    let mut s = state.clone();
+    let mut grad = Tangent::zeros(hand.chain().dof());
+    for _ in 0..50 {
+        energy.evaluate(&s, &[0], ws, Some(&mut grad)).unwrap();
+        let mut step = grad.clone();
+        step.iter_mut().for_each(|g| *g *= -1e-3);
+        s.retract(&step);
+    }
+    let end = depth(&s, ws);
+    assert!(end < 0.2 * start, "{start} → {end}");
+}
+
+#[test]
 fn table_penetration_gradient() {
     let hand = SynthHand::shadow_hand().unwrap();
     let object = cuboid_object(
@@ -214,11 +252,14 @@ fn self_penetration_gradient() {
 #[test]
 fn weights_default_as_documented() {
     let w = EnergyWeights::default();
-    assert_eq!((w.fc, w.dis, w.pen, w.tpen, w.joints, w.spen), (1.0, 100.0, 100.0, 40.0, 1.0, 10.0));
+    assert_eq!(
+        (w.fc, w.dis, w.pen, w.tpen, w.joints, w.spen, w.hpen),
+        (1.0, 100.0, 100.0, 40.0, 1.0, 10.0, 100.0)
+    );
     let back: EnergyWeights = serde_json::from_str(r#"{"pen": 50}"#).unwrap();
     assert_eq!(back, EnergyWeights { pen: 50.0, ..w });
-    let t = EnergyTerms { fc: 1.0, dis: 1.0, pen: 1.0, tpen: 1.0, joints: 1.0, spen: 1.0 };
-    assert_eq!(t.total(&EnergyWeights::default()), 252.0);
+    let t = EnergyTerms { fc: 1.0, dis: 1.0, pen: 1.0, tpen: 1.0, joints: 1.0, spen: 1.0, hpen: 1.0 };
+    assert_eq!(t.total(&EnergyWeights::default()), 352.0);
 }
 
 #[test]

@@ -68,6 +68,47 @@ fn a_dropped_object_settles_on_the_table_and_stays() {
     assert!(after.rotation.angle_to(&rest.rotation) < 1e-2);
 }
 
+/// A can put on its cap stays standing, and a flat disc dropped tipped on its rim falls flat and
+/// rests on the table: every contact of a cap (a 48-sided face) comes from corners spread
+/// around it (`sim::hull`). With the first four corners only, as parry's hulls give them, the
+/// can tipped over and the disc sank through the table.
+#[test]
+fn cylinders_rest_on_their_caps() {
+    let hand = HandModel::shadow_hand();
+    for (id, lying_on) in [("cylinder-002-s0.06", "the cap it was put on"), ("cylinder-003-s0.06", "a cap")] {
+        let (pieces, extents) = object(id);
+        let mut world = Tabletop::new(&hand, &pieces, &SimParams::default()).unwrap();
+        let (rotation, height) = match id {
+            // Upright, the cap 5 mm above the table.
+            "cylinder-002-s0.06" => (UnitQuaternion::identity(), extents.z / 2.0 + 0.005),
+            // On its rim, tipped 0.3 rad from standing on it (balanced it would stay).
+            _ => (
+                UnitQuaternion::from_euler_angles(std::f32::consts::FRAC_PI_2 - 0.3, 0.0, 0.0),
+                extents.x / 2.0 + 0.005,
+            ),
+        };
+        world
+            .place(
+                &Isometry3::from_parts(Translation3::new(0.0, 0.0, height), rotation),
+                &far(),
+                &vec![0.0; hand.dof()],
+            )
+            .unwrap();
+        world.settle(600).unwrap();
+        let rest = state(&world).object;
+        let axis = rest.rotation * Vector3::z();
+        assert!(axis.z.abs() > 0.999, "{id} is not on {lying_on}: axis {axis:?}");
+        let centre = rest.translation.z;
+        assert!(
+            (centre - extents.z / 2.0).abs() < 2e-3,
+            "{id} rests at z = {centre}, half its height is {}",
+            extents.z / 2.0
+        );
+        // A disc falling from its rim onto its cap moves by about its radius.
+        assert!(rest.translation.vector.xy().norm() < 0.1, "{id} slid to {:?}", rest.translation.vector);
+    }
+}
+
 #[test]
 fn joint_limits_hold_under_targets_beyond_the_range() {
     let hand = HandModel::shadow_hand();

@@ -19,6 +19,7 @@ use unidex_common::hand::{HandModel, JointKind, Kinematics, Primitive};
 use super::contacts;
 use super::error::SimError;
 use super::forces::impulse_to_force;
+use super::hull::Hull;
 use super::params::{JointModel, RootDrive, SimParams};
 
 /// Links without inertia in the URDF (pure joint frames) get this much, so no dynamic body is
@@ -457,7 +458,7 @@ fn collider(primitive: &Primitive) -> Option<ColliderBuilder> {
         }
         Primitive::ConvexHull { points } => {
             let points: Vec<Vector> = points.iter().map(point).collect();
-            ColliderBuilder::convex_hull(&points)?
+            ColliderBuilder::new(Hull::new(&points)?.shared())
         }
     })
 }

@@ -4,6 +4,7 @@
 //! |---|---|
 //! | `params.rs` | [`SimParams`], [`JointModel`], [`RootDrive`]: every number, with units and defaults |
 //! | `scene.rs` | the table top at z = 0 and the object from its convex pieces |
+//! | `hull.rs` | the collider of a convex piece, whose large faces keep their extent in contacts |
 //! | `hand.rs` | the hand in rapier: bodies, colliders, motorised joints, the root anchor |
 //! | `contacts.rs` | collision groups: which hand parts touch each other |
 //! | `forces.rs` | contact forces from rapier's impulses (and the impulse → force scale) |
@@ -23,6 +24,7 @@ mod drop;
 mod error;
 mod forces;
 mod hand;
+mod hull;
 mod params;
 mod scene;
 mod squeeze;

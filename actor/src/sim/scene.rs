@@ -9,6 +9,7 @@ use unidex_common::objects::Mesh;
 
 use super::contacts;
 use super::error::SimError;
+use super::hull::Hull;
 use super::params::SimParams;
 
 /// Adds the table: a fixed half-space whose surface is the plane z = 0 (the reference's
@@ -42,7 +43,7 @@ pub(crate) fn add_object(
                 return Err(degenerate());
             }
             let points: Vec<Vector> = mesh.vertices.iter().map(point_to_glam).collect();
-            ColliderBuilder::convex_hull(&points).ok_or_else(degenerate)
+            Hull::new(&points).map(|h| ColliderBuilder::new(h.shared())).ok_or_else(degenerate)
         })
         .collect::<Result<Vec<_>, _>>()?;
     let volume: f32 = shapes.iter().map(|s| s.shape.mass_properties(1.0).mass()).sum();

@@ -372,6 +372,9 @@ fn synth_writes_the_documented_dataset_and_resumes() {
         ("valid", vec![2]),
         ("q1", vec![2]),
         ("penetration", vec![2]),
+        ("table_penetration", vec![2]),
+        ("displacement", vec![2, 6]),
+        ("energy", vec![2, 7]),
     ] {
         let t = tensors.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(t.shape(), shape.as_slice(), "{name}");
@@ -392,5 +395,10 @@ fn synth_writes_the_documented_dataset_and_resumes() {
     other[10] = "400";
     let said = failure(&other);
     assert!(said.contains("box-000-s0.06.safetensors"), "{said}");
+    // So is another preset, and an unknown one is named.
+    let said = failure(&[&args[..], &["--preset", "enveloping"]].concat());
+    assert!(said.contains("box-000-s0.06.safetensors"), "{said}");
+    let said = failure(&[&args[..], &["--preset", "huge"]].concat());
+    assert!(said.contains("\"huge\"") && said.contains("enveloping"), "{said}");
     assert_eq!(std::fs::read(&file).unwrap(), bytes, "the finished file is untouched");
 }

@@ -28,7 +28,7 @@ use crate::state::{HandState, Tangent};
 
 /// The optimiser's parameters. Defaults are DexGraspNet's, which UniDexGrasp §A follows.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AnnealParams {
     /// Steps per grasp. Default 6000 (§A).
     pub steps: usize,

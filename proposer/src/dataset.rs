@@ -12,6 +12,7 @@
 //! | `valid` | u8 | N | 1 where the grasp passed validation in the simulator |
 //! | `q1` | f32 | N | the ε-metric Q1 (`common::metrics::q1`) |
 //! | `penetration` | f32 | N | deepest object surface point inside the hand (m) |
+//! | `table_penetration` | f32 | N | how far the hand reaches below the table top (m) |
 //! | `displacement` | f32 | N×6 | object displacement per gravity direction (m; +x, −x, +y, −y, +z, −z) |
 //! | `energy` | f32 | N×7 | the final unweighted energy terms fc, dis, pen, tpen, joints, spen, hpen ([`EnergyTerms::NAMES`](crate::EnergyTerms::NAMES)) |
 //!
@@ -36,11 +37,11 @@ use crate::energy::TERM_COUNT;
 use crate::error::ProposerError;
 
 /// The `format` metadata of the files this module writes.
-/// Version 2 added the seventh energy term, hpen.
+/// Version 2 added the seventh energy term, hpen, and `table_penetration`.
 pub const FORMAT: &str = "unidex-grasps/2";
 
 /// The tensor names of a dataset file, in the order of the table in the module docs.
-pub const TENSORS: [&str; 9] = [
+pub const TENSORS: [&str; 10] = [
     "translation",
     "rotation",
     "joints",
@@ -48,6 +49,7 @@ pub const TENSORS: [&str; 9] = [
     "valid",
     "q1",
     "penetration",
+    "table_penetration",
     "displacement",
     "energy",
 ];
@@ -72,6 +74,8 @@ pub struct GraspRecord {
     pub q1: f32,
     /// Object penetration into the hand (m).
     pub penetration: f32,
+    /// How far the hand reaches below the table top z = 0 (m).
+    pub table_penetration: f32,
     /// Object displacement per gravity direction (m).
     pub displacement: [f32; 6],
     /// Final unweighted energy terms, in [`EnergyTerms::NAMES`](crate::EnergyTerms::NAMES) order.
@@ -159,7 +163,7 @@ impl ObjectGrasps {
         let vector = |value: &dyn Fn(&GraspRecord) -> f32| -> Column {
             (vec![n], self.grasps.iter().flat_map(|g| value(g).to_le_bytes()).collect())
         };
-        let columns: [(Dtype, Column); 9] = [
+        let columns: [(Dtype, Column); 10] = [
             (Dtype::F32, floats(3, &|g| g.translation.to_vec())),
             (Dtype::F32, floats(4, &|g| g.rotation.to_vec())),
             (Dtype::F32, floats(dof, &|g| g.joints.clone())),
@@ -167,6 +171,7 @@ impl ObjectGrasps {
             (Dtype::U8, (vec![n], self.grasps.iter().map(|g| u8::from(g.valid)).collect())),
             (Dtype::F32, vector(&|g| g.q1)),
             (Dtype::F32, vector(&|g| g.penetration)),
+            (Dtype::F32, vector(&|g| g.table_penetration)),
             (Dtype::F32, floats(6, &|g| g.displacement.to_vec())),
             (Dtype::F32, floats(TERM_COUNT, &|g| g.energy.to_vec())),
         ];
@@ -218,7 +223,8 @@ impl ObjectGrasps {
 
         let n = tensors.tensor("valid").map_err(bad)?.shape().first().copied().unwrap_or(0);
         let dof = joint_names.len();
-        let widths = [Some(3), Some(4), Some(dof), Some(7), None, None, None, Some(6), Some(TERM_COUNT)];
+        let widths =
+            [Some(3), Some(4), Some(dof), Some(7), None, None, None, None, Some(6), Some(TERM_COUNT)];
         let mut columns: Vec<Vec<f32>> = Vec::with_capacity(TENSORS.len());
         let mut valid = Vec::new();
         for (&name, width) in TENSORS.iter().zip(widths) {
@@ -256,8 +262,9 @@ impl ObjectGrasps {
                 valid: valid[i] != 0,
                 q1: columns[5][i],
                 penetration: columns[6][i],
-                displacement: array(row(7, i, 6)),
-                energy: array(row(8, i, TERM_COUNT)),
+                table_penetration: columns[7][i],
+                displacement: array(row(8, i, 6)),
+                energy: array(row(9, i, TERM_COUNT)),
             })
             .collect();
         Ok(Self {
@@ -342,6 +349,7 @@ mod tests {
             valid: k > 0.5,
             q1: 0.1 * k,
             penetration: 0.0005,
+            table_penetration: 0.002,
             displacement: [0.001; 6],
             energy: [1.0, 2.0, 3.0, 4.0, 5.0, k, 7.0],
         };

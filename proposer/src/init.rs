@@ -17,7 +17,7 @@ use crate::state::HandState;
 
 /// How starting grasps are drawn.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct InitParams {
     /// Largest angle between the approach direction (object centre → hand) and straight up
     /// (rad), drawn uniformly over that cap of the sphere. Default π/3: from above and from

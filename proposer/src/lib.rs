@@ -18,6 +18,7 @@
 //! | [`anneal`] | [`Annealer`]: RMSProp steps with Metropolis acceptance, [`AnnealParams`] |
 //! | [`validate`] | [`Validator`]: six gravity directions in rapier and the penetration limit |
 //! | [`synth`] | [`Synthesizer`]: settle → initialise → anneal → validate → Q1 for one object, [`SynthParams`] |
+//! | [`presets`] | the named [`SynthParams`]: `paper` (§A as written) and `enveloping` |
 //! | [`dataset`] | [`ObjectGrasps`]: one `.safetensors` file per object, the directory's manifest |
 //! | [`run`] | [`synthesize_into`]: a dataset directory filled resumably |
 //!
@@ -54,6 +55,7 @@ mod error;
 pub mod hand;
 pub mod init;
 pub mod object;
+pub mod presets;
 pub mod run;
 pub mod settle;
 pub mod state;

@@ -13,7 +13,7 @@ use crate::error::ProposerError;
 
 /// How the object is dropped and settled. Defaults are the environment's (`EnvParams`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SettleParams {
     /// Height of the object's lowest point above the table when it is let go (m).
     /// Default 0.01.

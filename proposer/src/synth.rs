@@ -7,7 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use unidex_common::metrics::{ContactFinder, Penetration, Q1Params, q1, table_penetration};
+use unidex_common::metrics::{ContactFinder, Penetration, Q1Params, q1};
 use unidex_common::objects::PreparedObject;
 
 use crate::anneal::{AnnealParams, Annealer, Grasp};
@@ -22,9 +22,12 @@ use crate::state::HandState;
 use crate::validate::{ValidateParams, Validation, Validator};
 
 /// Every number of grasp synthesis, as one value to log and store with each dataset file.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+/// The default is the `paper` preset; [`crate::presets`] has the others.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SynthParams {
+    /// Which preset these values started from ([`crate::presets::PRESETS`]). Default `"paper"`.
+    pub preset: String,
     /// Dropping and settling the object (see [`SettleParams`]).
     pub settle: SettleParams,
     /// The starting grasps (see [`InitParams`]).
@@ -37,6 +40,20 @@ pub struct SynthParams {
     pub validate: ValidateParams,
     /// How Q1 is measured (see [`Q1Params`]).
     pub q1: Q1Params,
+}
+
+impl Default for SynthParams {
+    fn default() -> Self {
+        Self {
+            preset: "paper".into(),
+            settle: SettleParams::default(),
+            init: InitParams::default(),
+            anneal: AnnealParams::default(),
+            weights: EnergyWeights::default(),
+            validate: ValidateParams::default(),
+            q1: Q1Params::default(),
+        }
+    }
 }
 
 /// How far one object's synthesis has come, for progress displays.
@@ -175,34 +192,34 @@ impl Synthesizer {
             joints: h.joints.iter().map(|&v| v as f32).collect(),
             object_pose: [t.x, t.y, t.z, o.w, o.i, o.j, o.k].map(|v| v as f32),
             valid: verdict.passed,
-            q1: self.quality(object, pose, h, verdict.penetration)?,
+            q1: self.quality(object, pose, h, verdict)?,
             penetration: verdict.penetration,
+            table_penetration: verdict.table_penetration,
             displacement: verdict.displacements,
             energy: terms.values().map(|v| v as f32),
         })
     }
 
-    /// Q1 of `grasp` (§C.3.1), measured in the object's frame against its surface cloud; the
-    /// table penetration gate uses the table at z = 0. NaN when Qhull fails on the wrenches
+    /// Q1 of `grasp` (§C.3.1), measured in the object's frame against its surface cloud, its
+    /// penetration gates reading the `verdict`'s depths. NaN when Qhull fails on the wrenches
     /// (one grasp's measurement, not the run, is lost).
     fn quality(
         &self,
         object: &PreparedObject,
         pose: &Isometry3<f64>,
         grasp: &HandState,
-        penetration: f32,
+        verdict: &Validation,
     ) -> Result<f32, ProposerError> {
         let chain = self.hand.chain();
         let mut poses = vec![Isometry3::identity(); chain.link_count()];
         chain.forward(grasp, &mut poses)?;
-        let world: Vec<Isometry3<f32>> = poses.iter().map(|p| convert(*p)).collect();
         let to_object = pose.inverse();
         let local: Vec<Isometry3<f32>> = poses.iter().map(|p| convert(to_object * p)).collect();
         let params = &self.params.q1;
         let contacts = self.contacts.contacts(&local, &object.cloud, params)?;
         let depth = Penetration {
-            object: f64::from(penetration),
-            table: f64::from(table_penetration(self.hand.model(), &world, 0.0)?),
+            object: f64::from(verdict.penetration),
+            table: f64::from(verdict.table_penetration),
         };
         Ok(q1(&contacts, &Point3::origin(), &depth, params).map_or(f32::NAN, |v| v as f32))
     }

@@ -1,6 +1,7 @@
 //! Grasp validation in the simulator (§A): a grasp is valid when it holds the object against
-//! gravity from each of the six axis directions and the object goes at most 1 mm into the
-//! hand.
+//! gravity from each of the six axis directions, the object goes at most 1 mm into the hand,
+//! and the hand stays above the table it was synthesised on (at most 1 cm below z = 0: the
+//! validation worlds have no table, and a grasp through it is none a hand can take).
 //!
 //! Each direction gets a fresh rapier world with no table: the hand's root welded at the
 //! grasp pose, the object at its grasp pose. A grasp optimised to touch exerts no force, so
@@ -24,7 +25,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use unidex_actor::sim::{SimError, SimParams, SimState, Tabletop};
 use unidex_common::hand::HandSdf;
-use unidex_common::metrics::object_penetration;
+use unidex_common::metrics::{object_penetration, table_penetration};
 use unidex_common::objects::Mesh;
 
 use crate::chain::LinkForces;
@@ -40,7 +41,7 @@ pub const GRAVITY_DIRECTIONS: [[f32; 3]; 6] =
 
 /// How grasps are validated.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ValidateParams {
     /// The validation worlds' physics; `gravity_direction` is overridden by each of
     /// [`GRAVITY_DIRECTIONS`]. Default: the environment's `SimParams::default()` with
@@ -65,6 +66,9 @@ pub struct ValidateParams {
     pub max_displacement: f32,
     /// Largest depth of the object's surface points inside the hand (m). Default 0.001.
     pub max_penetration: f32,
+    /// Largest depth of the hand's collision geometry below the table top z = 0 (m). Default
+    /// 0.01, the depth at which Q1 is set to 0 (§C.3.1).
+    pub max_table_penetration: f32,
 }
 
 impl Default for ValidateParams {
@@ -78,6 +82,7 @@ impl Default for ValidateParams {
             duration: 1.0,
             max_displacement: 0.02,
             max_penetration: 0.001,
+            max_table_penetration: 0.01,
         }
     }
 }
@@ -116,6 +121,7 @@ impl ValidateParams {
             ("validate.duration", f64::from(self.duration)),
             ("validate.max_displacement", f64::from(self.max_displacement)),
             ("validate.max_penetration", f64::from(self.max_penetration)),
+            ("validate.max_table_penetration", f64::from(self.max_table_penetration)),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return bad(what, value);
@@ -129,7 +135,7 @@ impl ValidateParams {
 /// The verdict on one grasp.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Validation {
-    /// Held in every direction and penetration within the limit.
+    /// Held in every direction, and both penetrations within their limits.
     pub passed: bool,
     /// Whether the object stayed in the hand, per direction of [`GRAVITY_DIRECTIONS`].
     pub held: [bool; 6],
@@ -139,6 +145,8 @@ pub struct Validation {
     pub displacements: [f32; 6],
     /// Deepest object surface point inside the hand (m, ≥ 0), by the hand SDF.
     pub penetration: f32,
+    /// How far the hand reaches below the table top z = 0 (m, ≥ 0).
+    pub table_penetration: f32,
 }
 
 /// Validates grasps of one hand.
@@ -169,28 +177,41 @@ impl<'a> Validator<'a> {
         pieces: &[Mesh],
         grasp: &HandState,
     ) -> Result<Validation, ProposerError> {
-        let penetration = self.penetration(object, grasp)?;
+        let poses = self.link_poses(grasp)?;
+        let penetration = object_penetration(&self.sdf, &poses, object.surface_points())?;
+        let table_penetration = table_penetration(self.hand.model(), &poses, 0.0)?;
         let targets = self.squeeze_targets(object, grasp)?;
         let displacements: Vec<f32> = GRAVITY_DIRECTIONS
             .par_iter()
             .map(|&direction| self.hold(object, pieces, grasp, &targets, direction))
             .collect::<Result<_, _>>()?;
-        let mut out = Validation { passed: false, held: [false; 6], displacements: [0.0; 6], penetration };
+        let mut out = Validation {
+            passed: false,
+            held: [false; 6],
+            displacements: [0.0; 6],
+            penetration,
+            table_penetration,
+        };
         for (k, d) in displacements.into_iter().enumerate() {
             out.displacements[k] = d;
             out.held[k] = d <= self.params.max_displacement;
         }
-        out.passed = out.held.iter().all(|&h| h) && penetration <= self.params.max_penetration;
+        out.passed = out.held.iter().all(|&h| h)
+            && penetration <= self.params.max_penetration
+            && table_penetration <= self.params.max_table_penetration;
         Ok(out)
     }
 
     /// The deepest point of `object`'s surface cloud inside the hand at `grasp` (m).
     pub fn penetration(&self, object: &SceneObject, grasp: &HandState) -> Result<f32, ProposerError> {
+        Ok(object_penetration(&self.sdf, &self.link_poses(grasp)?, object.surface_points())?)
+    }
+
+    fn link_poses(&self, grasp: &HandState) -> Result<Vec<Isometry3<f32>>, ProposerError> {
         let chain = self.hand.chain();
         let mut poses = vec![Isometry3::identity(); chain.link_count()];
         chain.forward(grasp, &mut poses)?;
-        let poses32: Vec<Isometry3<f32>> = poses.iter().map(|p| convert(*p)).collect();
-        Ok(object_penetration(&self.sdf, &poses32, object.surface_points())?)
+        Ok(poses.iter().map(|p| convert(*p)).collect())
     }
 
     /// The joint targets that press `grasp` into `object` (see the module docs): clamped to

@@ -62,7 +62,7 @@ fn a_synthesised_file_has_the_documented_tensors() {
     let bytes = std::fs::read(&path).unwrap();
     let tensors = SafeTensors::deserialize(&bytes).unwrap();
     let dof = synth.hand().model().dof();
-    let expected: [(&str, Dtype, Vec<usize>); 9] = [
+    let expected: [(&str, Dtype, Vec<usize>); 10] = [
         ("translation", Dtype::F32, vec![N, 3]),
         ("rotation", Dtype::F32, vec![N, 4]),
         ("joints", Dtype::F32, vec![N, dof]),
@@ -70,8 +70,9 @@ fn a_synthesised_file_has_the_documented_tensors() {
         ("valid", Dtype::U8, vec![N]),
         ("q1", Dtype::F32, vec![N]),
         ("penetration", Dtype::F32, vec![N]),
+        ("table_penetration", Dtype::F32, vec![N]),
         ("displacement", Dtype::F32, vec![N, 6]),
-        ("energy", Dtype::F32, vec![N, 6]),
+        ("energy", Dtype::F32, vec![N, 7]),
     ];
     assert_eq!(expected.each_ref().map(|e| e.0), TENSORS);
     for (name, dtype, shape) in expected {

@@ -32,7 +32,7 @@ const FLAT: f64 = 1e-12;
 
 /// How Q1 is measured (UniDexGrasp §C.3.1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct Q1Params {
     /// How far (m) from the object a link may be and still count as a contact: a predicted
     /// grasp never touches exactly, so exact contact is relaxed to this. Default 0.01.

@@ -54,7 +54,13 @@ pub struct SynthArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// A synthesis parameters file (JSON, any subset of the fields of `SynthParams`).
+    /// Parameter preset: `paper` (§A as written: 4 contacts, eq. 1's weights) or `enveloping`
+    /// (8 contacts, the fingers kept out of the object and above the table; most of its grasps
+    /// hold, see BENCHMARKS.md).
+    #[arg(long, default_value = "paper")]
+    preset: String,
+    /// A JSON file of synthesis parameters put over the preset's, field by field (any subset
+    /// of `SynthParams`, nested, e.g. `{"weights": {"tpen": 40}}`).
     #[arg(long)]
     params: Option<PathBuf>,
     /// Print the summary as one JSON document on stdout.
@@ -79,7 +85,13 @@ pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
 
 /// The run itself, on the current rayon pool of `threads` threads; returns the summary.
 fn synth(args: &SynthArgs, threads: usize) -> anyhow::Result<Value> {
-    let mut params: SynthParams = super::params_file(args.params.as_deref(), "synthesis parameters")?;
+    let mut params = SynthParams::preset(&args.preset)?;
+    if let Some(path) = &args.params {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let overrides: Value =
+            serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+        params = params.with_overrides(&overrides).with_context(|| format!("{}", path.display()))?;
+    }
     if let Some(steps) = args.steps {
         params.anneal.steps = steps;
     }
@@ -344,6 +356,7 @@ mod tests {
             out,
             seed: 0,
             threads: Some(1),
+            preset: "paper".into(),
             params: None,
             json: true,
         }
@@ -369,7 +382,7 @@ mod tests {
             assert!(!first[key].is_null(), "{key}: {first}");
         }
         assert_eq!(first["per_category"]["box"]["optimised"], 2);
-        assert_eq!(first["energy_terms_mean"].as_object().unwrap().len(), 6);
+        assert_eq!(first["energy_terms_mean"].as_object().unwrap().len(), EnergyTerms::NAMES.len());
         assert!(dir.path().join("grasps/box-000-s0.06.safetensors").exists());
         let again = synth(&args, 1).unwrap();
         assert_eq!(

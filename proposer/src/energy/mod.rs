@@ -1,7 +1,8 @@
 //! The grasp energy of §A, eq. 1:
 //! E = E_fc + w_dis·E_dis + w_pen·E_pen + w_tpen·E_tpen + w_joints·E_joints + w_spen·E_spen,
 //! plus one term of ours, w_hpen·E_hpen (the fingers inside the object: `hand_penetration.rs`
-//! says why; `w_hpen = 0` is eq. 1), with its gradient with respect to the whole [`HandState`].
+//! says why; off by default, as in eq. 1), with its gradient with respect to the whole
+//! [`HandState`].
 //!
 //! | file | terms |
 //! |---|---|
@@ -37,9 +38,9 @@ use crate::state::{HandState, Tangent};
 pub use self_penetration::SELF_PENETRATION_DISTANCE;
 
 /// The weights of eq. 1 and of E_hpen. Defaults are UniDexGrasp's (DexGraspNet's plus the
-/// table term); E_hpen's is E_pen's.
+/// table term), and E_hpen off, as eq. 1 has it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct EnergyWeights {
     /// On E_fc. Eq. 1 has none, i.e. 1; a field so ablations can turn it off. Default 1.
     pub fc: f64,
@@ -53,14 +54,14 @@ pub struct EnergyWeights {
     pub joints: f64,
     /// On E_spen (per m of keypoint overlap). Default 10.
     pub spen: f64,
-    /// On E_hpen (per m of finger-ball depth inside the object, summed over the balls); not
-    /// in eq. 1, which 0 restores. Default 100, as `pen`.
+    /// On E_hpen (per m of finger-ball depth inside the object, summed over the balls). Not in
+    /// eq. 1: default 0; the `enveloping` preset's 100, as `pen`.
     pub hpen: f64,
 }
 
 impl Default for EnergyWeights {
     fn default() -> Self {
-        Self { fc: 1.0, dis: 100.0, pen: 100.0, tpen: 40.0, joints: 1.0, spen: 10.0, hpen: 100.0 }
+        Self { fc: 1.0, dis: 100.0, pen: 100.0, tpen: 40.0, joints: 1.0, spen: 10.0, hpen: 0.0 }
     }
 }
 

@@ -254,12 +254,12 @@ fn weights_default_as_documented() {
     let w = EnergyWeights::default();
     assert_eq!(
         (w.fc, w.dis, w.pen, w.tpen, w.joints, w.spen, w.hpen),
-        (1.0, 100.0, 100.0, 40.0, 1.0, 10.0, 100.0)
+        (1.0, 100.0, 100.0, 40.0, 1.0, 10.0, 0.0)
     );
     let back: EnergyWeights = serde_json::from_str(r#"{"pen": 50}"#).unwrap();
     assert_eq!(back, EnergyWeights { pen: 50.0, ..w });
     let t = EnergyTerms { fc: 1.0, dis: 1.0, pen: 1.0, tpen: 1.0, joints: 1.0, spen: 1.0, hpen: 1.0 };
-    assert_eq!(t.total(&EnergyWeights::default()), 352.0);
+    assert_eq!(t.total(&EnergyWeights { hpen: 100.0, ..EnergyWeights::default() }), 352.0);
 }
 
 #[test]

@@ -14,15 +14,24 @@ use crate::test_support::prepared_box;
 /// the fingers to hook over it.
 const HALF: [f32; 3] = [0.025, 0.012, 0.03];
 
-/// The palm frame is the world here: the box against the palm (whose face is y = −0.0111),
-/// its top 1.2 cm below the knuckles and clear of the thumb's base (x > 0.021).
+/// Height of the hand's root above the table top: the hand, fingers up, clear of it.
+const LIFT: f64 = 0.2;
+
+/// The palm frame, raised by [`LIFT`], is the world here: the box against the palm (whose face
+/// is y = −0.0111), its top 1.2 cm below the knuckles and clear of the thumb's base
+/// (x > 0.021).
 fn box_against_the_palm() -> (SceneObject, unidex_common::objects::PreparedObject) {
     let prepared = prepared_box(HALF);
     let pose = Isometry3::from_parts(
-        Translation3::new(-0.005, -0.0113 - f64::from(HALF[1]), 0.083 - f64::from(HALF[2])),
+        Translation3::new(-0.005, -0.0113 - f64::from(HALF[1]), LIFT + 0.083 - f64::from(HALF[2])),
         UnitQuaternion::identity(),
     );
     (SceneObject::from_prepared(&prepared, pose).unwrap(), prepared)
+}
+
+/// The hand's root at the palm frame's origin, raised by [`LIFT`], with `joints`.
+fn at_the_palm(joints: Vec<f64>) -> HandState {
+    HandState { translation: Vector3::z() * LIFT, rotation: UnitQuaternion::identity(), joints }
 }
 
 /// Closes `joint` of `state` in 0.01 rad steps (coupling after each) while the object stays
@@ -53,11 +62,7 @@ fn close(
 fn enveloping(validator: &Validator<'_>, object: &SceneObject) -> HandState {
     let model = validator.hand.model();
     let j = |name: &str| model.joint_index(name).unwrap();
-    let mut state = HandState {
-        translation: Vector3::zeros(),
-        rotation: UnitQuaternion::identity(),
-        joints: vec![0.0; model.dof()],
-    };
+    let mut state = at_the_palm(vec![0.0; model.dof()]);
     for finger in ["FF", "MF", "RF", "LF"] {
         state.joints[j(&format!("{finger}J1"))] = 1.2;
     }
@@ -106,7 +111,7 @@ fn an_enveloping_grasp_of_a_box_passes() {
     let grasp = enveloping(&validator, &object);
     let verdict = validator.validate(&object, &prepared.pieces, &grasp).unwrap();
     assert!(verdict.passed, "{verdict:?}");
-    assert!(verdict.penetration <= 0.001);
+    assert!(verdict.penetration <= 0.001 && verdict.table_penetration == 0.0);
     let (fc, dis) = best_force_closure(&hand, &object, &grasp);
     // Four parallel normals would give 16; an initial grasp's typically several.
     assert!(fc < 0.5 && dis < 0.008, "E_fc {fc}, E_dis {dis}");
@@ -124,11 +129,7 @@ fn a_penetrating_grasp_and_an_open_hand_fail() {
     let verdict = validator.validate(&object, &prepared.pieces, &deep).unwrap();
     assert!(!verdict.passed && verdict.penetration > 0.003, "{verdict:?}");
 
-    let open = HandState {
-        translation: Vector3::zeros(),
-        rotation: UnitQuaternion::identity(),
-        joints: vec![0.0; hand.model().dof()],
-    };
+    let open = at_the_palm(vec![0.0; hand.model().dof()]);
     assert_eq!(
         validator.squeeze_targets(&object, &open).unwrap(),
         open.joints,
@@ -138,6 +139,29 @@ fn a_penetrating_grasp_and_an_open_hand_fail() {
     assert!(!verdict.passed, "{verdict:?}");
     let fell = verdict.held.iter().filter(|&&h| !h).count();
     assert!(fell >= 5, "{verdict:?}");
+}
+
+/// The enveloping grasp lowered, box and all, until the hand reaches 2 cm below the table top
+/// holds as before (the worlds have no table) and fails: no hand takes it on the table.
+#[test]
+fn a_grasp_through_the_table_fails() {
+    let hand = SynthHand::shadow_hand().unwrap();
+    let validator = Validator::new(&hand, ValidateParams::default()).unwrap();
+    let (object, prepared) = box_against_the_palm();
+    let grasp = enveloping(&validator, &object);
+    let above = validator.validate(&object, &prepared.pieces, &grasp).unwrap();
+    // The hand's lowest point: its depth below a plane 1 m up, less 1 m.
+    let poses = validator.link_poses(&grasp).unwrap();
+    let lowest = 1.0 - f64::from(table_penetration(hand.model(), &poses, 1.0).unwrap());
+    let down = lowest + 0.02;
+    let mut sunk = grasp.clone();
+    sunk.translation.z -= down;
+    let pose = Translation3::new(0.0, 0.0, -down) * object.pose();
+    let sunk_object = SceneObject::from_prepared(&prepared, pose).unwrap();
+    let verdict = validator.validate(&sunk_object, &prepared.pieces, &sunk).unwrap();
+    assert!(verdict.held.iter().all(|&h| h) && !verdict.passed, "{verdict:?}");
+    assert!((verdict.table_penetration - 0.02).abs() < 1e-4, "{verdict:?}");
+    assert!(above.passed, "{above:?}");
 }
 
 /// The press is what holds: the enveloping grasp's fingers closed to the grasp itself (no
@@ -170,7 +194,7 @@ fn defaults_are_documented() {
     let p = ValidateParams::default();
     assert_eq!((p.press_force, p.max_press, p.contact_distance), (4.0, 0.3, 0.005));
     assert_eq!((p.close_duration, p.duration), (0.25, 1.0));
-    assert_eq!((p.max_displacement, p.max_penetration), (0.02, 0.001));
+    assert_eq!((p.max_displacement, p.max_penetration, p.max_table_penetration), (0.02, 0.001, 0.01));
     assert_eq!(p.sim, SimParams { table: false, ..SimParams::default() });
     assert_eq!((p.close_steps(), p.steps()), (15, 60));
     let err = ValidateParams { press_force: f64::NAN, ..p }.validate().unwrap_err().to_string();

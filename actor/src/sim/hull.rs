@@ -7,7 +7,7 @@
 //! eighth of the rim. A can standing on its cap then rests on that sliver, tips over its edge
 //! and sinks through the table, whose other contacts all come from the same sliver; a flat
 //! disc dropped on the table fell through it and slid away under it (`BENCHMARKS.md`,
-//! "Grasp synthesis", twelfth session). [`Hull`] gives four corners spread evenly around the
+//! "Grasp synthesis", tenth session). [`Hull`] gives four corners spread evenly around the
 //! face instead, the first the one nearest the contact (as parry's own cylinders approximate
 //! their caps by an inscribed square turned towards the contact). Faces of three or four
 //! corners are exact either way, and everything else is the polyhedron's.

@@ -207,9 +207,7 @@ impl ObjectGrasps {
         };
         let format = field("format")?;
         if format != FORMAT {
-            return Err(ProposerError::BadDataset {
-                problem: format!("format {format:?}, expected {FORMAT:?}"),
-            });
+            return Err(ProposerError::OtherFormat { found: format.clone(), expected: FORMAT });
         }
         let parse_error = |key: &str, e: &dyn std::fmt::Display| ProposerError::BadDataset {
             problem: format!("metadata {key:?}: {e}"),

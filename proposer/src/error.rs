@@ -31,6 +31,17 @@ pub enum ProposerError {
         /// What is wrong with it (a missing or misshapen tensor, bad metadata).
         problem: String,
     },
+    /// A dataset file written in another format version, which this build neither reads nor
+    /// overwrites.
+    #[error(
+        "a grasp dataset file of format {found:?}; this build reads {expected:?} and leaves it alone: synthesise into another directory"
+    )]
+    OtherFormat {
+        /// The file's `format` metadata.
+        found: String,
+        /// The format this build reads and writes.
+        expected: &'static str,
+    },
     /// An error about one file, named first.
     #[error("{}: {err}", path.display())]
     WithPath {
@@ -83,6 +94,16 @@ pub enum ProposerError {
 }
 
 impl ProposerError {
+    /// Whether this is (about) a file of another format version, however wrapped.
+    #[must_use]
+    pub fn is_other_format(&self) -> bool {
+        match self {
+            Self::OtherFormat { .. } => true,
+            Self::WithPath { err, .. } | Self::WithObject { err, .. } => err.is_other_format(),
+            _ => false,
+        }
+    }
+
     /// This error as being about object `id`.
     #[must_use]
     pub fn with_object(self, id: &str) -> Self {

@@ -56,11 +56,15 @@ impl SynthParams {
 
     /// These parameters with the fields of `overrides` (a JSON object, nested like
     /// `SynthParams`, e.g. `{"weights": {"tpen": 40}}`) put over them; the fields it leaves
-    /// out keep their values. Unknown fields are refused by name.
+    /// out keep their values. Unknown fields, and `preset`, are refused by name.
     pub fn with_overrides(&self, overrides: &Value) -> Result<Self, ProposerError> {
         let bad = |problem: String| ProposerError::InvalidParams { what: "synthesis parameters", problem };
-        if !overrides.is_object() {
+        let Some(fields) = overrides.as_object() else {
             return Err(bad(format!("{overrides} is not a JSON object")));
+        };
+        // The name says which preset the values started from; a file cannot rename them.
+        if fields.contains_key("preset") {
+            return Err(bad("\"preset\" is chosen by name (--preset), not overridden".into()));
         }
         let mut merged = serde_json::to_value(self).map_err(|e| bad(e.to_string()))?;
         merge(&mut merged, overrides);
@@ -122,5 +126,7 @@ mod tests {
         let err = SynthParams::paper().with_overrides(&json!({"anneal": {"stpes": 1}})).unwrap_err();
         assert!(err.to_string().contains("stpes"), "{err}");
         assert!(SynthParams::paper().with_overrides(&json!([1])).is_err());
+        let err = SynthParams::paper().with_overrides(&json!({"preset": "enveloping"})).unwrap_err();
+        assert!(err.to_string().contains("preset"), "{err}");
     }
 }

@@ -40,8 +40,9 @@ pub struct ObjectOutcome {
 /// prepared (convex pieces through `cache`) only when they need synthesis.
 ///
 /// A file already there that reads back is kept if it was made with the same parameters and
-/// seed; one made otherwise is an error naming it, so a directory never mixes
-/// configurations. An unreadable file is reported to `observer` and synthesised again.
+/// seed; one made otherwise, or written in another format version, is an error naming it, so a
+/// directory never mixes configurations and nothing another version wrote is overwritten. An
+/// unreadable file is reported to `observer` and synthesised again.
 pub fn synthesize_into(
     synth: &Synthesizer,
     dir: &Path,
@@ -81,6 +82,7 @@ pub fn synthesize_into(
                 }
                 Some(grasps)
             }
+            Some(Err(e)) if e.is_other_format() => return Err(e),
             Some(Err(e)) => {
                 observer.unreadable(&entry.id, &e);
                 None

@@ -67,7 +67,7 @@ pub struct ValidateParams {
     /// Largest depth of the object's surface points inside the hand (m). Default 0.001.
     pub max_penetration: f32,
     /// Largest depth of the hand's collision geometry below the table top z = 0 (m). Default
-    /// 0.01, the depth at which Q1 is set to 0 (§C.3.1).
+    /// 0.01, the depth at which Q1's default parameters set it to 0 (§C.3.1).
     pub max_table_penetration: f32,
 }
 

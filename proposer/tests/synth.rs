@@ -150,4 +150,14 @@ fn an_interrupted_run_resumes() {
     .unwrap();
     let err = synthesize_into(&other, &out, &entries, N, 9, objects, &()).unwrap_err().to_string();
     assert!(err.contains("box-000-s0.06.safetensors") && err.contains("other parameters"), "{err}");
+
+    // So is a file another format version wrote, and it is left as it was.
+    let old = out.join("box-001-s0.06.safetensors");
+    let view = safetensors::tensor::TensorView::new(Dtype::U8, vec![1], &[1]).unwrap();
+    let metadata = std::collections::HashMap::from([("format".to_owned(), "unidex-grasps/1".to_owned())]);
+    let bytes = safetensors::serialize([("valid", view)], Some(metadata)).unwrap();
+    std::fs::write(&old, &bytes).unwrap();
+    let err = synthesize_into(&synth, &out, &entries, N, 9, objects, &()).unwrap_err().to_string();
+    assert!(err.contains("box-001-s0.06.safetensors") && err.contains("unidex-grasps/1"), "{err}");
+    assert_eq!(std::fs::read(&old).unwrap(), bytes, "the other version's file is untouched");
 }

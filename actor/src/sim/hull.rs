@@ -8,9 +8,10 @@
 //! and sinks through the table, whose other contacts all come from the same sliver; a flat
 //! disc dropped on the table fell through it and slid away under it (`BENCHMARKS.md`,
 //! "Grasp synthesis", tenth session). [`Hull`] gives four corners spread evenly around the
-//! face instead, the first the one nearest the contact (as parry's own cylinders approximate
-//! their caps by an inscribed square turned towards the contact). Faces of three or four
-//! corners are exact either way, and everything else is the polyhedron's.
+//! face instead, the first the one nearest the contact, or the deepest when there is no contact
+//! point to go by (as parry's own cylinders approximate their caps by an inscribed square
+//! turned towards the contact). Faces of three or four corners are exact either way, and
+//! everything else is the polyhedron's.
 
 use rapier3d::parry::bounding_volume::{Aabb, BoundingSphere};
 use rapier3d::parry::mass_properties::MassProperties;
@@ -20,6 +21,11 @@ use rapier3d::parry::shape::{
     SubShapeId, SupportMap, TypedShape,
 };
 use rapier3d::prelude::{Pose, Real, SharedShape, Vector};
+
+/// How much further along the support direction a face's corner must be than the one kept
+/// before it is taken as the deepest (m): well above the rounding of a resting face, well
+/// below any tilt that matters.
+const DEEPER: Real = 1e-4;
 
 /// A convex polyhedron whose support faces keep their extent (see the module docs).
 #[derive(Clone, Debug)]
@@ -41,30 +47,43 @@ impl Hull {
     fn support_face(&self, dir: Vector, hint: Option<Vector>, out: &mut PolygonalFeature) {
         let poly = &self.0;
         let faces = poly.faces();
-        let best = (0..faces.len())
-            .max_by(|&a, &b| faces[a].normal.dot(dir).total_cmp(&faces[b].normal.dot(dir)))
-            .expect("a hull has faces");
+        // The first of equally facing faces, as the polyhedron picks.
+        let best = (1..faces.len())
+            .fold(0, |best, f| if faces[f].normal.dot(dir) > faces[best].normal.dot(dir) { f } else { best });
         let face = &faces[best];
         let first = face.first_vertex_or_edge as usize;
         let n = face.num_vertices_or_edges as usize;
         let vertices = &poly.vertices_adj_to_face()[first..first + n];
         let edges = &poly.edges_adj_to_face()[first..first + n];
         let points = poly.points();
-        // A face of up to four corners is itself, in parry's order.
-        let start = hint.filter(|_| n > 4).map_or(0, |h| {
-            (0..n)
-                .min_by(|&a, &b| {
-                    let d = |k: usize| points[vertices[k] as usize].distance_squared(h);
-                    d(a).total_cmp(&d(b))
-                })
-                .unwrap_or(0)
-        });
+        // A face of up to four corners is itself, in parry's order. A larger one starts at the
+        // corner nearest the contact or, with no contact to go by (the table's test), at the
+        // corner furthest along `dir`, the deepest of a tilted face; a face lying flat (no
+        // corner DEEPER further along than the first) keeps its first, so a resting cap's
+        // contacts stay where they are from step to step.
+        let corner = |k: usize| points[vertices[k] as usize];
+        let start = match hint {
+            _ if n <= 4 => 0,
+            Some(h) => (1..n).fold(0, |best, k| {
+                if corner(k).distance_squared(h) < corner(best).distance_squared(h) { k } else { best }
+            }),
+            None => {
+                (1..n).fold(
+                    0,
+                    |best, k| {
+                        if corner(k).dot(dir) > corner(best).dot(dir) + DEEPER { k } else { best }
+                    },
+                )
+            }
+        };
         let count = n.min(4);
         for j in 0..count {
             // n ≤ 4: every corner in order; otherwise corners a quarter of the way round apart.
             let k = (start + (j * n + count / 2) / count) % n;
             out.vertices[j] = points[vertices[k] as usize];
             out.vids[j] = PackedFeatureId::vertex(vertices[k]);
+            // The face's edge leaving corner k, where the quad has a chord: an id only matches
+            // contacts from step to step, and these are distinct and stable.
             out.eids[j] = PackedFeatureId::edge(edges[k]);
         }
         out.fid = PackedFeatureId::face(best as u32);
@@ -218,6 +237,17 @@ mod tests {
             .min_by(|a, b| a.distance(hint).total_cmp(&b.distance(hint)))
             .unwrap();
         assert!(toward.vertices[0].distance(nearest) < 1e-5, "{:?} vs {nearest:?}", toward.vertices[0]);
+        let vids = toward.vids;
+        assert!((0..4).all(|i| (0..i).all(|j| vids[i] != vids[j])), "{vids:?}");
+        // No contact point (the table's query): a tilted direction starts at the deepest corner,
+        // the one at −x; straight down keeps the face's own first corner, step after step.
+        let tilted = feature(&hull, Vector::new(-0.1, 0.0, -1.0).normalize(), None);
+        assert!(tilted.vertices[0].distance(Vector::new(-1.0, 0.0, -0.1)) < 1e-5, "{:?}", tilted.vertices[0]);
+        let mut first = PolygonalFeature::default();
+        ConvexPolyhedron::from_convex_hull(&prism(48, 0.1))
+            .unwrap()
+            .local_support_feature(-Vector::Z, &mut first);
+        assert_eq!(down.vertices[0], first.vertices[0]);
     }
 
     /// Faces of four corners or fewer are given whole, as the polyhedron itself gives them.

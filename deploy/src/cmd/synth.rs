@@ -86,11 +86,9 @@ pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
 /// The run itself, on the current rayon pool of `threads` threads; returns the summary.
 fn synth(args: &SynthArgs, threads: usize) -> anyhow::Result<Value> {
     let mut params = SynthParams::preset(&args.preset)?;
-    if let Some(path) = &args.params {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let overrides: Value =
-            serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
-        params = params.with_overrides(&overrides).with_context(|| format!("{}", path.display()))?;
+    let overrides: Value = super::params_file(args.params.as_deref(), "JSON")?;
+    if let Some(path) = args.params.as_deref() {
+        params = params.with_overrides(&overrides).with_context(|| path.display().to_string())?;
     }
     if let Some(steps) = args.steps {
         params.anneal.steps = steps;

@@ -26,7 +26,8 @@ pub(super) fn hand_penetration(
     let mut energy = 0.0;
     for ball in hand.balls() {
         let center = poses[ball.link] * ball.center;
-        // Outside the bounding sphere by more than the radius: φ > radius, nothing inside.
+        // Outside the bounding sphere (of the surface samples) by more than the radius: nothing
+        // inside, as far as the samples tell.
         if (center - bound_center).norm() > f64::from(bound_radius) + ball.radius {
             continue;
         }

@@ -44,17 +44,25 @@ pub fn cuboid_object(half: [f32; 3], pose: Isometry3<f64>) -> SceneObject {
 /// The first bundled object of `category` at bounding radius `scale`, resting on the table at
 /// the origin in its canonical orientation.
 pub fn bundled(category: Category, scale: f32) -> SceneObject {
-    let mesh = canonicalize(&category.generate(0, 0).unwrap()).unwrap().scaled(scale);
+    let mesh = bundled_mesh(category, scale);
     let lift = -mesh.vertices.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
-    bundled_at(category, scale, Point3::new(0.0, 0.0, f64::from(lift)))
+    placed(&mesh, Point3::new(0.0, 0.0, f64::from(lift)))
 }
 
 /// The first bundled object of `category` at bounding radius `scale`, its canonical frame's
 /// origin at `at`.
 pub fn bundled_at(category: Category, scale: f32, at: Point3<f64>) -> SceneObject {
-    let mesh = canonicalize(&category.generate(0, 0).unwrap()).unwrap().scaled(scale);
-    let cloud = sample_surface(&mesh, &SamplingParams::default(), 0).unwrap();
-    SceneObject::new(&mesh, &cloud, Translation3::from(at.coords).into()).unwrap()
+    placed(&bundled_mesh(category, scale), at)
+}
+
+fn bundled_mesh(category: Category, scale: f32) -> Mesh {
+    canonicalize(&category.generate(0, 0).unwrap()).unwrap().scaled(scale)
+}
+
+/// `mesh` with a 2048-point cloud, its frame's origin at `at`.
+fn placed(mesh: &Mesh, at: Point3<f64>) -> SceneObject {
+    let cloud = sample_surface(mesh, &SamplingParams::default(), 0).unwrap();
+    SceneObject::new(mesh, &cloud, Translation3::from(at.coords).into()).unwrap()
 }
 
 /// The first bundled box at 8 cm.

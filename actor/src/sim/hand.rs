@@ -458,7 +458,7 @@ fn collider(primitive: &Primitive) -> Option<ColliderBuilder> {
         }
         Primitive::ConvexHull { points } => {
             let points: Vec<Vector> = points.iter().map(point).collect();
-            ColliderBuilder::new(Hull::new(&points)?.shared())
+            Hull::collider(&points)?
         }
     })
 }

@@ -20,7 +20,7 @@ use rapier3d::parry::shape::{
     ConvexPolyhedron, FeatureId, PackedFeatureId, PolygonalFeature, PolygonalFeatureMap, Shape, ShapeType,
     SubShapeId, SupportMap, TypedShape,
 };
-use rapier3d::prelude::{Pose, Real, SharedShape, Vector};
+use rapier3d::prelude::{ColliderBuilder, Pose, Real, SharedShape, Vector};
 
 /// How much further along the support direction a face's corner must be than the one kept
 /// before it is taken as the deepest (m): well above the rounding of a resting face, well
@@ -37,9 +37,10 @@ impl Hull {
         ConvexPolyhedron::from_convex_hull(points).map(Self)
     }
 
-    /// As a collider's shape.
-    pub(crate) fn shared(self) -> SharedShape {
-        SharedShape::new(self)
+    /// The collider of the convex hull of `points` (its frame is theirs); `None` when they
+    /// span no volume. What the sim builds from every convex piece, object's and hand's.
+    pub(crate) fn collider(points: &[Vector]) -> Option<ColliderBuilder> {
+        Self::new(points).map(|hull| ColliderBuilder::new(SharedShape::new(hull)))
     }
 
     /// The face of `self` most facing `dir`, as four of its corners spread around it; the first

@@ -43,7 +43,7 @@ pub(crate) fn add_object(
                 return Err(degenerate());
             }
             let points: Vec<Vector> = mesh.vertices.iter().map(point_to_glam).collect();
-            Hull::new(&points).map(|h| ColliderBuilder::new(h.shared())).ok_or_else(degenerate)
+            Hull::collider(&points).ok_or_else(degenerate)
         })
         .collect::<Result<Vec<_>, _>>()?;
     let volume: f32 = shapes.iter().map(|s| s.shape.mass_properties(1.0).mass()).sum();

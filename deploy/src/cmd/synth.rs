@@ -86,8 +86,8 @@ pub fn run(args: &SynthArgs) -> anyhow::Result<()> {
 /// The run itself, on the current rayon pool of `threads` threads; returns the summary.
 fn synth(args: &SynthArgs, threads: usize) -> anyhow::Result<Value> {
     let mut params = SynthParams::preset(&args.preset)?;
-    let overrides: Value = super::params_file(args.params.as_deref(), "JSON")?;
     if let Some(path) = args.params.as_deref() {
+        let overrides: Value = super::params_file(Some(path), "JSON")?;
         params = params.with_overrides(&overrides).with_context(|| path.display().to_string())?;
     }
     if let Some(steps) = args.steps {

@@ -33,13 +33,14 @@ pub enum MetricError {
         /// The length given.
         got: usize,
     },
-    /// Qhull failed on a wrench set for a reason other than the set being flat (which is
-    /// simply Q1 = 0).
+    /// The convex hull of a wrench set could not be built (a facet came out degenerate, which
+    /// its tolerance rules out for finite input), or the SVD that tells a flat set did not
+    /// converge. A flat set is simply Q1 = 0.
     #[error("convex hull of {points} wrenches: {message}")]
     Hull {
         /// How many wrenches were given.
         points: usize,
-        /// Qhull's own report.
+        /// What failed.
         message: String,
     },
     /// The SVD behind the chordal mean did not converge.

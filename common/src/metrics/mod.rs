@@ -9,6 +9,7 @@
 //! | file | concept |
 //! |---|---|
 //! | `q1.rs` | the ε-metric [`q1`] of [`Contact`]s, its [`Q1Params`] and [`Penetration`] gate |
+//! | `hull.rs` | the 6-D convex hull of a wrench set (quickhull), for [`epsilon_quality`] |
 //! | `contacts.rs` | [`ContactFinder`]: which links of a hand pose touch the object, and where |
 //! | `penetration.rs` | [`object_penetration`] (object into hand), [`table_penetration`] |
 //! | `diversity.rs` | [`rotation_std`], [`translation_std`], [`joint_std`], [`keypoint_std`] |
@@ -48,6 +49,7 @@
 mod contacts;
 mod diversity;
 mod error;
+mod hull;
 mod penetration;
 mod q1;
 

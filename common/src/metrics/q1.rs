@@ -10,18 +10,16 @@
 //! wrench cannot be resisted at all), and set to 0 for a grasp that goes too deep into the
 //! table or the object, where contact forces mean nothing.
 //!
-//! The hull is Qhull's, the library behind `scipy.spatial.ConvexHull`, which the paper's
-//! evaluation used.
+//! The hull is built by quickhull (`hull.rs`), the algorithm of Qhull behind
+//! `scipy.spatial.ConvexHull`, which the paper's evaluation used; the tests hold it to
+//! scipy's values on fixtures (`tests/fixtures/q1_scipy.json`).
 
 use faer::Mat;
 use nalgebra::{Point3, Unit, Vector3, Vector6};
-use qhull::Qh;
 use serde::{Deserialize, Serialize};
 
 use super::MetricError;
-
-/// Qhull's exit code for singular input: the points span less than the full dimension.
-const QH_ERR_SINGULAR: i32 = 2;
+use super::hull::{Hull, convex_hull};
 
 /// Wrench space has six dimensions: force and scaled torque.
 const WRENCH_DIM: usize = 6;
@@ -193,32 +191,15 @@ pub fn epsilon_quality(wrenches: &[Vector6<f64>]) -> Result<f64, MetricError> {
     if let Some(index) = wrenches.iter().position(|w| !w.iter().all(|v| v.is_finite())) {
         return Err(MetricError::Invalid { what: "wrenches", index });
     }
-    // A flat set encloses no ball. Decided here, since Qhull refuses an exactly flat set
-    // with an input error or a singularity error depending on how it is flat; its
-    // singularity verdict on a set flat only to its own precision means the same, below.
+    // A flat set encloses no ball, whether flat exactly or to rounding.
     if !spans_wrench_space(wrenches)? {
         return Ok(0.0);
     }
-    let coords: Vec<f64> = wrenches.iter().flat_map(|w| w.iter().copied()).collect();
-    let hull = match Qh::builder().compute(true).build_managed(WRENCH_DIM, coords) {
-        Ok(hull) => hull,
-        Err(e) if e.kind.error_code() == QH_ERR_SINGULAR => return Ok(0.0),
-        Err(e) => {
-            return Err(MetricError::Hull { points: wrenches.len(), message: e.to_string() });
-        }
-    };
-    // Qhull's facet planes are `normal · x + offset = 0` with outward normals, so a point
-    // is inside when `normal · x + offset < 0`: the origin's signed distance to a facet is
-    // `offset / |normal|`, negative inside.
-    let mut radius = f64::INFINITY;
-    for facet in hull.facets() {
-        let normal = facet.normal().ok_or_else(|| MetricError::Hull {
-            points: wrenches.len(),
-            message: format!("facet {} has no hyperplane", facet.id()),
-        })?;
-        let norm = normal.iter().map(|v| v * v).sum::<f64>().sqrt();
-        radius = radius.min(-facet.offset() / norm);
-    }
+    let hull = convex_hull(wrenches)
+        .map_err(|e| MetricError::Hull { points: wrenches.len(), message: e.to_string() })?;
+    let Hull::Full(facets) = hull else { return Ok(0.0) };
+    // Each facet's offset is the origin's signed distance to it, positive inside.
+    let radius = facets.iter().map(|f| f.offset).fold(f64::INFINITY, f64::min);
     Ok(radius.max(0.0))
 }
 
@@ -291,7 +272,7 @@ mod tests {
     }
 
     /// The distance from the origin to the boundary of the hull of `w`, by brute force and
-    /// without Qhull, for an origin strictly inside. Six linearly independent wrenches span
+    /// without a hull, for an origin strictly inside. Six linearly independent wrenches span
     /// one hyperplane `a · x = 1` (`a = W⁻¹ 1`); when no wrench lies beyond it, it supports
     /// the hull at distance `1 / |a|`. Every facet of a full-dimensional hull holds six such
     /// wrenches, and no supporting hyperplane is nearer than the nearest facet, so the least
@@ -365,7 +346,7 @@ mod tests {
             assert!(exact <= upper + 1e-12, "{name}: {exact} above the support bound {upper}");
             let ours = q1_of(&contacts);
             println!("{name}: Q1 {ours:.6}, facet enumeration {exact:.6}, support bound {upper:.6}");
-            assert!((ours - exact).abs() < 1e-9, "{name}: Qhull gives {ours}, brute force {exact}");
+            assert!((ours - exact).abs() < 1e-9, "{name}: the hull gives {ours}, brute force {exact}");
         }
     }
 

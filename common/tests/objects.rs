@@ -258,6 +258,24 @@ fn decomposition_cache_hits_and_recovers_from_corruption() {
 }
 
 #[test]
+fn a_fresh_cache_reads_back_what_it_stored() {
+    // VHACD splits this T into parts among which are slivers flat to rounding: the pieces
+    // written must be ones the cache's own check accepts, or every later read recomputes.
+    let dir = tempfile::tempdir().unwrap();
+    let cache = DecompositionCache::new(dir.path());
+    let params = DecompositionParams::default();
+    let mesh = entry("t_shape-005-s0.06").canonical_mesh().unwrap();
+    let (stored, status) = cache.pieces(&mesh, &params).unwrap();
+    assert_eq!(status, CacheStatus::Computed);
+    for piece in &stored {
+        check(piece).unwrap();
+    }
+    let (read, status) = cache.pieces(&mesh, &params).unwrap();
+    assert_eq!(status, CacheStatus::Hit, "the stored entry was refused on reading");
+    assert!(read == stored);
+}
+
+#[test]
 fn point_clouds_lie_on_the_surface_with_outward_unit_normals() {
     let params = SamplingParams::default();
     for id in ["mug-002-s0.10", "torus-001-s0.06", "box-000-s0.15", "hammer-004-s0.12"] {

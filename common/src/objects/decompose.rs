@@ -90,9 +90,11 @@ pub fn decompose(mesh: &Mesh, params: &DecompositionParams) -> Result<Vec<Mesh>>
             continue;
         }
         let part_points: Vec<_> = part_points.into_iter().map(point_from_glam).collect();
+        // A sliver hull (zero volume to rounding) is dropped by the same check every reader
+        // of the pieces applies, so what is cached is what the cache reads back.
         match Mesh::hull_of(&part_points) {
-            Ok(piece) if piece.signed_volume() > 0.0 => pieces.push(piece),
-            Ok(_) => {}
+            Ok(piece) if check(&piece).is_ok() => pieces.push(piece),
+            Ok(_) => tracing::debug!("dropping a degenerate convex piece"),
             Err(e) => tracing::warn!(error = %e, "dropping a convex piece parry could not hull"),
         }
     }

@@ -205,8 +205,12 @@ fn env_rollout_records_and_replay_resimulates_and_exports() {
 
 #[test]
 fn train_runs_learner_and_actor_in_one_process() {
+    // A run directory of its own, not one under the working directory (the source tree).
+    let dir = tempfile::tempdir().unwrap();
     let out = unidex(&[
         "train",
+        "--checkpoint-dir",
+        dir.path().to_str().unwrap(),
         "--preset",
         "smoke",
         "--envs",
@@ -261,6 +265,18 @@ fn evaluation_environments_report_apart_and_a_checkpoint_rolls_out() {
         assert!((0.0..=1.0).contains(&rate), "{m}");
     }
     assert_eq!(updates.last().unwrap()["env_steps"], 3 * 64);
+    // The run directory has the metrics, the curve and the summary beside the checkpoint, and
+    // the closing summary names it and the command that evaluates it.
+    let kept = std::fs::read_to_string(dir.path().join("ckpt/metrics.jsonl")).unwrap();
+    assert_eq!(kept.lines().count(), 3, "{kept}");
+    assert!(std::fs::metadata(dir.path().join("ckpt/curve.png")).unwrap().len() > 1000);
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("ckpt/summary.json")).unwrap()).unwrap();
+    assert_eq!((summary["updates"].as_u64(), summary["env_steps"].as_u64()), (Some(3), Some(3 * 64)));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let evaluate = summary["evaluate"].as_str().unwrap();
+    assert!(evaluate.contains(&format!("--checkpoint {ckpt}")) && evaluate.contains("--max-objects 1"));
+    assert!(stderr.contains("trained 3 updates") && stderr.contains(evaluate), "{stderr}");
 
     // The checkpoint acts again, by its mean or by samples, on the task it learned.
     for stochastic in [false, true] {
@@ -283,6 +299,36 @@ fn evaluation_environments_report_apart_and_a_checkpoint_rolls_out() {
     assert_eq!(out.status.code(), Some(2), "a checkpoint policy without --checkpoint is a usage error");
     let out = unidex(&["env", "rollout", "--stochastic"]);
     assert_eq!(out.status.code(), Some(2), "--stochastic without a checkpoint is a usage error");
+}
+
+#[test]
+fn train_writes_a_run_directory_without_being_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["train", "--preset", "smoke", "--envs", "2", "--max-updates", "1"];
+    let objects = ["--category", "box", "--scale", "0.10", "--max-objects", "1"];
+    let out = Command::new(env!("CARGO_BIN_EXE_unidex"))
+        .args(args.iter().chain(&objects))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    let runs: Vec<_> =
+        std::fs::read_dir(dir.path().join("runs")).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    let name = runs[0].file_name().unwrap().to_string_lossy().into_owned();
+    assert!(name.starts_with("local__smoke__0__"), "{name}");
+    for file in ["weights.safetensors", "state.json", "metrics.jsonl", "curve.png", "summary.json"] {
+        assert!(runs[0].join(file).exists(), "{file} missing from {name}");
+    }
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("runs/{name}")));
+    // A resume must name the run it continues.
+    let out = Command::new(env!("CARGO_BIN_EXE_unidex"))
+        .args(args.iter().chain(&objects).chain(&["--resume"]))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--checkpoint-dir"));
 }
 
 #[test]

@@ -304,7 +304,6 @@ fn intruder_chunk() -> RolloutChunk {
         values: vec![0.0],
         rewards: vec![0.0],
         reward_terms: vec![0.0; 4],
-        dones: vec![0],
         truncated: vec![0],
         bootstrap: vec![0.0],
         episodes: vec![],

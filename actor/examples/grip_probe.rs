@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unidex_actor::env::{EnvParams, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
 use unidex_common::objects::{DecompositionCache, ObjectParams, bundled_set};
-use unidex_common::policy::params::normal;
+use unidex_common::policy::layout::normal;
 
 type Result<T> = std::result::Result<T, Box<dyn std::error::Error>>;
 

@@ -1,10 +1,10 @@
-//! A policy acting on a [`VecEnv`]: each observation row split into the state the networks
-//! read and the object's cloud, whose PointNet features are computed once per object and
-//! weights version.
+//! A policy acting on a [`VecEnv`]: each environment's observation row and its object, whose
+//! cloud's PointNet features are computed once per object and weights version.
 
 use std::collections::HashMap;
 
 use rand::Rng;
+use unidex_common::objects::PreparedObject;
 use unidex_common::policy::{Act, ActorCritic, Observations, PolicyError};
 
 use crate::env::VecEnv;
@@ -44,38 +44,34 @@ pub struct ObjectTable {
 impl ObjectTable {
     fn index_of(
         &mut self,
-        object: &str,
-        cloud: &[f32],
+        object: &PreparedObject,
+        points: usize,
         policy: &ActorCritic,
         cache: &mut FeatureCache,
     ) -> Result<u32, PolicyError> {
-        if let Some(&k) = self.index.get(object) {
+        if let Some(&k) = self.index.get(&object.id) {
             return Ok(k);
         }
         let k = self.index.len() as u32;
-        self.clouds.extend_from_slice(cloud);
-        self.features.extend_from_slice(cache.get(policy, object, cloud)?);
-        self.index.insert(object.to_owned(), k);
+        let start = self.clouds.len();
+        self.clouds.extend(object.cloud.points.iter().take(points).flat_map(|p| [p.x, p.y, p.z]));
+        self.features.extend_from_slice(cache.get(policy, &object.id, &self.clouds[start..])?);
+        self.index.insert(object.id.clone(), k);
         Ok(k)
     }
 
-    /// `env`'s current observations split: their state parts appended to `states`, their
-    /// clouds registered; returns each environment's object index.
-    pub fn split(
+    /// `env`'s current observations appended to `states`, their objects' clouds registered;
+    /// returns each environment's object index.
+    pub fn gather(
         &mut self,
         env: &VecEnv,
         policy: &ActorCritic,
         cache: &mut FeatureCache,
         states: &mut Vec<f32>,
     ) -> Result<Vec<u32>, PolicyError> {
-        let state_len = env.hand().layout.state_len();
-        let rows = env.observations().chunks_exact(env.hand().layout.len());
-        rows.enumerate()
-            .map(|(i, row)| {
-                states.extend_from_slice(&row[..state_len]);
-                self.index_of(env.env(i).object_id(), &row[state_len..], policy, cache)
-            })
-            .collect()
+        states.extend_from_slice(env.observations());
+        let points = env.hand().layout.cloud_points();
+        (0..env.len()).map(|i| self.index_of(env.env(i).object(), points, policy, cache)).collect()
     }
 }
 
@@ -88,8 +84,8 @@ pub fn act(
     rng: &mut impl Rng,
 ) -> Result<Act, PolicyError> {
     let mut objects = ObjectTable::default();
-    let mut states = Vec::with_capacity(env.len() * env.hand().layout.state_len());
-    let object = objects.split(env, policy, cache, &mut states)?;
+    let mut states = Vec::with_capacity(env.observations().len());
+    let object = objects.gather(env, policy, cache, &mut states)?;
     policy.act(&Observations { states: &states, features: &objects.features, object: &object }, rng)
 }
 

@@ -3,8 +3,7 @@
 //! The stateless worker of the design card: holds N rapier tabletop environments, pulls the
 //! newest policy weights, asks the proposer for goals, steps and publishes rollout chunks.
 //!
-//! - [`sim`]: the physics of one tabletop world (table, object, hand) on rapier.
-//! - [`env`]: the grasping task on top of it: episodes, observations, rewards, N in parallel.
+//! - [`env`](mod@env): the grasping task on [`unidex_common::sim`]: episodes, observations, rewards, N in parallel.
 //! - [`act`]: a policy acting on the environments (observations split, features cached).
 //! - [`worker`]: the actor role over zenoh: weights in, rollout chunks out.
 //! - [`record`]: episodes into MCAP recordings, and recordings re-simulated bit for bit.
@@ -13,5 +12,4 @@
 pub mod act;
 pub mod env;
 pub mod record;
-pub mod sim;
 pub mod worker;

@@ -11,14 +11,14 @@ use anyhow::{Context, anyhow};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unidex_common::env::RewardTerms;
-use unidex_common::msg::{EpisodeSummary, Keys, RolloutChunk, WeightsMsg};
-use unidex_common::policy::{ActorCritic, Observations, PolicyDims, PpoConfig};
+use unidex_common::msg::{Keys, RolloutChunk, WeightsMsg};
+use unidex_common::policy::{ActorCritic, Observations, PpoConfig};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 
 use crate::act::{self, FeatureCache, ObjectTable};
-use crate::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, VecEnv};
+use crate::env::{EnvParams, HandSetup, ObjectPool, VecEnv};
 use crate::record::{EnvRecorder, env_setup};
 
 /// How an actor runs.
@@ -108,10 +108,9 @@ pub fn run(
         }
     };
     let mut env_params = cfg.env.clone();
-    env_params.obs.cloud_points = ppo.net.cloud_points;
-    env_params.obs.point_cloud = ppo.net.cloud_points > 0;
+    env_params.obs = ppo.net.observation(&env_params.obs);
     let hand = Arc::new(HandSetup::shadow_hand(&env_params.obs)?);
-    let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
+    let dims = hand.policy_dims();
     let mut env = VecEnv::new(cfg.envs, Arc::clone(&hand), Arc::clone(&pool), env_params.clone())?;
     let mut recorder = match &cfg.record {
         Some(to) => {
@@ -137,7 +136,9 @@ pub fn run(
         // learner publishes per run, so a lower one is that learner restarted from an older
         // checkpoint, whose line the run now follows.
         while let Ok(Some(sample)) = weights.try_recv() {
-            let newer = read_weights(&sample).and_then(|(w, _)| {
+            // Later weights are checked by their configuration's hash alone: equal hashes,
+            // equal networks, so the configuration is parsed once, from the first weights.
+            let newer = WeightsMsg::decode(&sample.payload().to_bytes()).map_err(Into::into).and_then(|w| {
                 if w.version != acting.version { take(&mut acting, &w).map(|()| true) } else { Ok(false) }
             });
             match newer {
@@ -164,11 +165,10 @@ pub fn run(
     Ok(stats)
 }
 
-/// Decodes a weights message and its configuration, checking the hash.
+/// Decodes the first weights message and its configuration, checked against its hash.
 fn read_weights(sample: &Sample) -> anyhow::Result<(WeightsMsg, PpoConfig)> {
     let w = WeightsMsg::decode(&sample.payload().to_bytes())?;
-    let cfg: PpoConfig = serde_json::from_str(&w.config).context("the weights' configuration")?;
-    anyhow::ensure!(cfg.hash() == w.config_hash, "the weights' configuration does not match its hash");
+    let cfg = w.config()?;
     Ok((w, cfg))
 }
 
@@ -213,17 +213,6 @@ struct Envs<'a> {
     eval: Option<&'a mut VecEnv>,
 }
 
-/// A finished episode as the learner reads it.
-fn summary(e: &EpisodeStats) -> EpisodeSummary {
-    EpisodeSummary {
-        episode_return: e.episode_return,
-        terms: e.terms.values(),
-        length: e.length,
-        success: e.success,
-        final_distance: e.final_distance,
-    }
-}
-
 /// `horizon` steps of every environment with `acting`'s policy, as a chunk; the evaluation
 /// environments step with its mean action and only their episodes enter the chunk.
 fn collect(
@@ -237,9 +226,7 @@ fn collect(
 ) -> anyhow::Result<RolloutChunk> {
     let Envs { train: env, mut eval } = envs;
     let n = env.len();
-    let (layout_len, d, a) =
-        (env.hand().layout.len(), env.hand().layout.state_len(), env.hand().action_len());
-    let p = (layout_len - d) / 3;
+    let (d, a, p) = (env.hand().layout.len(), env.hand().action_len(), env.hand().layout.cloud_points());
     let policy = &acting.policy;
     let mut objects = ObjectTable::default();
     let mut c = RolloutChunk {
@@ -259,7 +246,6 @@ fn collect(
         values: Vec::with_capacity(horizon * n),
         rewards: Vec::with_capacity(horizon * n),
         reward_terms: Vec::with_capacity(horizon * n * RewardTerms::NAMES.len()),
-        dones: Vec::with_capacity(horizon * n),
         truncated: Vec::with_capacity(horizon * n),
         bootstrap: vec![0.0; horizon * n],
         episodes: Vec::new(),
@@ -267,7 +253,7 @@ fn collect(
     };
     let mut final_values: Vec<(usize, f32)> = Vec::new();
     for t in 0..horizon {
-        let index = objects.split(env, policy, cache, &mut c.obs)?;
+        let index = objects.gather(env, policy, cache, &mut c.obs)?;
         let states = &c.obs[t * n * d..];
         let act = policy.act(&Observations { states, features: &objects.features, object: &index }, rng)?;
         env.step(&act.env_actions)?;
@@ -280,16 +266,12 @@ fn collect(
         c.rewards.extend_from_slice(env.rewards());
         c.reward_terms.extend_from_slice(env.reward_terms());
         let ended: Vec<usize> = (0..n).filter(|&i| env.truncated()[i]).collect();
-        c.dones.extend(env.truncated().iter().map(|&e| u8::from(e)));
-        // Episodes end only at the time limit here: every end is a truncation.
         c.truncated.extend(env.truncated().iter().map(|&e| u8::from(e)));
         c.cloud_index.extend_from_slice(&index);
         if !ended.is_empty() {
             let finals = env.final_observations();
-            let states: Vec<f32> = ended
-                .iter()
-                .flat_map(|&i| finals[i * layout_len..i * layout_len + d].iter().copied())
-                .collect();
+            let states: Vec<f32> =
+                ended.iter().flat_map(|&i| finals[i * d..(i + 1) * d].iter().copied()).collect();
             let object: Vec<u32> = ended.iter().map(|&i| index[i]).collect();
             let v = policy.values(&Observations {
                 states: &states,
@@ -300,18 +282,18 @@ fn collect(
         }
         // The run's success and returns are the task's: episodes that began at the goal grasp
         // (`EnvParams::start_at_goal`) train the policy but are not reported.
-        c.episodes.extend(env.drain_episodes().iter().filter(|e| !e.started_at_goal).map(summary));
+        c.episodes.extend(env.drain_episodes().into_iter().filter(|e| !e.started_at_goal));
         if let Some(eval) = eval.as_deref_mut() {
             let act = act::act(policy, eval, cache, rng)?;
             eval.step(&act::mean_actions(&act))?;
-            c.eval_episodes.extend(eval.drain_episodes().iter().map(summary));
+            c.eval_episodes.extend(eval.drain_episodes());
         }
     }
     // V(s_{t+1}): the next step's value inside the chunk, the current observations' after it,
     // the final observation's where the episode ended.
     c.bootstrap[..(horizon - 1) * n].copy_from_slice(&c.values[n..]);
     let mut states = Vec::with_capacity(n * d);
-    let index = objects.split(env, policy, cache, &mut states)?;
+    let index = objects.gather(env, policy, cache, &mut states)?;
     let last =
         policy.values(&Observations { states: &states, features: &objects.features, object: &index })?;
     c.bootstrap[(horizon - 1) * n..].copy_from_slice(&last);

@@ -43,12 +43,10 @@ fn reset_settles_the_object_and_observations_follow_the_layout() {
     let mut obs = vec![f32::NAN; hand.layout.len()];
     env.observe(&mut obs);
     assert!(obs.iter().all(|v| v.is_finite()), "every field is written");
-    let cloud = &obs[hand.layout.range(ObsField::PointCloud)];
-    assert_eq!(cloud.len(), 3 * 2048);
-    assert_eq!(
-        cloud[..3],
-        [pool.get(0).cloud.points[0].x, pool.get(0).cloud.points[0].y, pool.get(0).cloud.points[0].z]
-    );
+    // The cloud the policy sees beside the vector: the object's own, at least as many points.
+    assert_eq!(env.object().id, pool.id(0));
+    assert!(env.object().cloud.points.len() >= hand.layout.cloud_points());
+    assert_eq!(hand.layout.cloud_points(), 2048);
     // The hand, held above with zero actions at the open pose, leaves the object where it lies.
     let mut open = vec![0.0; hand.action_len()];
     hand.finger_actions(&vec![0.0; hand.model.dof()], &mut open[6..]);
@@ -76,10 +74,7 @@ fn episodes_end_at_the_time_limit_and_reset_automatically() {
     let sum: f32 = finished[0].terms.values().iter().sum();
     assert!((sum - finished[0].episode_return).abs() < 1e-3, "the terms add up to the return");
     assert_eq!(env.env(0).episode_step(), 0, "auto-reset");
-    let cloud = env.observations()[hand.layout.range(ObsField::PointCloud)].to_vec();
-    assert!(cloud.iter().any(|&v| v != 0.0), "the new episode's point cloud is in the observation");
-    env.step(&zeros).unwrap();
-    assert_eq!(env.observations()[hand.layout.range(ObsField::PointCloud)], cloud[..], "and stays there");
+    assert_eq!(env.observations().len(), 2 * hand.layout.len());
     assert!(env.final_observations().iter().all(|v| v.is_finite()));
 }
 

@@ -180,9 +180,7 @@ fn a_recorded_hand_state_becomes_every_episodes_goal() {
         .find(|s| (s.env, s.episode, s.step) == (1, 0, 9))
         .unwrap();
     assert_eq!(goal.joints, step.state.joints);
-    let [ox, oy, oz] = step.state.object.translation;
-    let [rx, ry, rz] = step.state.root.translation;
-    let distance = ((rx - ox).powi(2) + (ry - oy).powi(2) + (rz - oz).powi(2)).sqrt();
+    let distance = (step.state.root.translation.vector - step.state.object.translation.vector).norm();
     assert!((goal.root_in_object.translation.vector.norm() - distance).abs() < 1e-5);
     assert!(goal_at(&rec, 9, 1).unwrap_err().to_string().contains("no episode 9"));
     assert!(goal_at(&rec, 0, 999).unwrap_err().to_string().contains("no step 999"));

@@ -42,14 +42,8 @@ enum Command {
         /// Actor threads.
         #[arg(long, default_value_t = 1)]
         actors: usize,
-        /// Environments per actor.
-        #[arg(long, default_value_t = 64)]
-        envs: usize,
-        /// Evaluation environments per actor, stepped with the policy's mean action beside the
-        /// training ones: their episodes give the metrics' `eval_success_rate` (the figure a
-        /// trained teacher is judged by) and are never trained on.
-        #[arg(long, default_value_t = 0)]
-        eval_envs: usize,
+        #[command(flatten)]
+        envs: cmd::roles::ActorEnvs,
         #[command(flatten)]
         learner: cmd::roles::LearnerArgs,
         #[command(flatten)]
@@ -75,17 +69,11 @@ enum Command {
         /// The run's id.
         #[arg(long)]
         run: String,
-        /// This actor's id [default: actor-<pid>].
+        /// This actor's id [default: "actor-" and the process id].
         #[arg(long)]
         id: Option<String>,
-        /// Environments stepped in parallel.
-        #[arg(long, default_value_t = 16)]
-        envs: usize,
-        /// Evaluation environments per actor, stepped with the policy's mean action beside the
-        /// training ones: their episodes give the metrics' `eval_success_rate` (the figure a
-        /// trained teacher is judged by) and are never trained on.
-        #[arg(long, default_value_t = 0)]
-        eval_envs: usize,
+        #[command(flatten)]
+        envs: cmd::roles::ActorEnvs,
         /// Stop after this many chunks.
         #[arg(long)]
         max_chunks: Option<u64>,
@@ -191,12 +179,12 @@ fn main() -> ExitCode {
         Command::Objects(c) => cmd::objects::run(c),
         Command::Env(c) => cmd::env::run(c),
         Command::Bench(c) => cmd::bench::run(c),
-        Command::Train { run, actors, envs, eval_envs, learner, objects, json } => {
-            cmd::roles::train(&run, actors, [envs, eval_envs], &learner, &objects, json)
+        Command::Train { run, actors, envs, learner, objects, json } => {
+            cmd::roles::train(&run, actors, envs, &learner, &objects, json)
         }
         Command::Learner { run, net, learner } => cmd::roles::learner(&run, &net, &learner),
-        Command::Actor { run, id, envs, eval_envs, max_chunks, record, net, objects } => {
-            cmd::roles::actor(&run, id, [envs, eval_envs], max_chunks, record, &net, &objects)
+        Command::Actor { run, id, envs, max_chunks, record, net, objects } => {
+            cmd::roles::actor(&run, id, envs, max_chunks, record, &net, &objects)
         }
         Command::Record { run, net, out, count } => cmd::record::record(&run, &net, &out, count),
         Command::Replay { file, goal_at: Some(step), episode, .. } => {

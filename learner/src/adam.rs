@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use crate::LearnerError;
-use unidex_common::policy::params::{ParamLayout, Reader, layout_blobs, serialize};
+use unidex_common::policy::layout::{ParamLayout, Reader, layout_blobs, serialize};
 
 /// Elements per parallel task: big enough to amortise the split, small enough to balance.
 const CHUNK: usize = 1 << 15;

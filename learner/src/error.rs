@@ -20,31 +20,15 @@ pub enum LearnerError {
         /// The global gradient norm.
         norm: f32,
     },
-    /// An argument or a stored tensor has the wrong size.
-    #[error("shape mismatch: {what}: expected {expected}, got {got}")]
-    Shape {
-        /// Which argument or tensor.
-        what: String,
-        /// What the network needs.
-        expected: String,
-        /// What was given.
-        got: String,
-    },
-    /// Optimiser-state safetensors bytes that do not decode or lack a tensor.
-    #[error("safetensors {what}: {reason}")]
-    Safetensors {
-        /// Which file or tensor.
-        what: String,
-        /// What is wrong with it.
-        reason: String,
-    },
-    /// The policy refused its input, weights or configuration.
+    /// A wrong size, safetensors bytes that do not decode (the optimiser state's too), or a
+    /// configuration the policy refuses.
     #[error(transparent)]
     Policy(#[from] unidex_common::policy::PolicyError),
 }
 
 impl LearnerError {
+    /// A [`PolicyError::Shape`](unidex_common::policy::PolicyError::Shape), wrapped.
     pub(crate) fn shape(what: impl Into<String>, expected: impl ToString, got: impl ToString) -> Self {
-        Self::Shape { what: what.into(), expected: expected.to_string(), got: got.to_string() }
+        unidex_common::policy::PolicyError::shape(what, expected, got).into()
     }
 }

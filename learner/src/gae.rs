@@ -4,11 +4,12 @@ use crate::LearnerError;
 
 /// One rollout chunk's scalars, each `[steps, envs]` row-major (step-major).
 ///
-/// `dones[t, n]` means step `t` ended the episode in a terminal state: nothing follows it.
-/// `truncated[t, n]` means the episode was cut after step `t` (time limit): the state it reached
-/// still has a value, `bootstrap[t, n]`. At the chunk's last step the episode usually goes on in
-/// the next chunk, so `bootstrap[steps-1, n]` is also read there (unless the step is terminal).
-/// Elsewhere `bootstrap` is ignored, since the next row's `values` is the next state's value.
+/// The grasping task has no terminal state: every episode ends by truncation (its time limit, or
+/// a physics failure), so the state it reached still has a value. `truncated[t, n]` means the
+/// episode was cut after step `t`, and the recursion bootstraps from `bootstrap[t, n]`. At the
+/// chunk's last step the episode usually goes on in the next chunk, so `bootstrap[steps-1, n]`
+/// is read there too. Elsewhere `bootstrap` is ignored, since the next row's `values` is the
+/// next state's value.
 #[derive(Clone, Copy, Debug)]
 pub struct Rollout<'a> {
     /// Steps per env (T).
@@ -19,8 +20,6 @@ pub struct Rollout<'a> {
     pub rewards: &'a [f32],
     /// Critic value of the state each step started from.
     pub values: &'a [f32],
-    /// Terminal steps.
-    pub dones: &'a [bool],
     /// Truncated steps.
     pub truncated: &'a [bool],
     /// Value of the state after a step where the episode is cut (see above).
@@ -33,7 +32,6 @@ pub fn gae(r: &Rollout<'_>, gamma: f32, lambda: f32) -> Result<(Vec<f32>, Vec<f3
     for (what, got) in [
         ("rewards", r.rewards.len()),
         ("values", r.values.len()),
-        ("dones", r.dones.len()),
         ("truncated", r.truncated.len()),
         ("bootstrap", r.bootstrap.len()),
     ] {
@@ -51,13 +49,8 @@ pub fn gae(r: &Rollout<'_>, gamma: f32, lambda: f32) -> Result<(Vec<f32>, Vec<f3
         for t in (0..r.steps).rev() {
             let i = t * r.envs + n;
             let last = t + 1 == r.steps;
-            let (next_value, carry) = if r.dones[i] {
-                (0.0, 0.0)
-            } else if r.truncated[i] || last {
-                (r.bootstrap[i], 0.0)
-            } else {
-                (r.values[i + r.envs], next_adv)
-            };
+            let (next_value, carry) =
+                if r.truncated[i] || last { (r.bootstrap[i], 0.0) } else { (r.values[i + r.envs], next_adv) };
             let delta = r.rewards[i] + gamma * next_value - r.values[i];
             next_adv = delta + gamma * lambda * carry;
             adv[i] = next_adv;
@@ -90,7 +83,6 @@ mod tests {
             envs: 1,
             rewards: &[1.0, 2.0, 3.0],
             values: &[0.5, 1.0, 1.5],
-            dones: &[false; 3],
             truncated: &[false; 3],
             bootstrap: &[9.0, 9.0, 2.0],
         };
@@ -100,22 +92,22 @@ mod tests {
     }
 
     #[test]
-    fn terminal_and_truncated_cut_the_recursion() {
-        // Two envs, two steps (step-major). Env 0: terminal at t = 0, so A0 = r − v and t = 1 is a
-        // new episode bootstrapping from 1.0. Env 1: truncated at t = 0 with bootstrap 4.0.
+    fn truncation_cuts_the_recursion() {
+        // Two envs, two steps (step-major). Env 0 goes on; env 1 is truncated at t = 0 with
+        // bootstrap 4.0, and t = 1 is a new episode bootstrapping from 1.0.
         let r = Rollout {
             steps: 2,
             envs: 2,
             rewards: &[1.0, 1.0, 0.0, 0.0],
             values: &[2.0, 2.0, 3.0, 3.0],
-            dones: &[true, false, false, false],
             truncated: &[false, true, false, false],
             bootstrap: &[7.0, 4.0, 1.0, 1.0],
         };
         let (adv, _) = gae(&r, 0.5, 0.5).unwrap();
-        // env 0: t1: δ = 0 + 0.5·1 − 3 = −2.5; t0: terminal, δ = 1 − 2 = −1.
-        // env 1: t1: −2.5;  t0: truncated, δ = 1 + 0.5·4 − 2 = 1, no carry.
-        close(&adv, &[-1.0, 1.0, -2.5, -2.5]);
+        // t1 (both): δ = 0 + 0.5·1 − 3 = −2.5.
+        // env 0, t0: δ = 1 + 0.5·3 − 2 = 0.5, carry 0.25·(−2.5): A = −0.125.
+        // env 1, t0: truncated, δ = 1 + 0.5·4 − 2 = 1, no carry.
+        close(&adv, &[-0.125, 1.0, -2.5, -2.5]);
     }
 
     #[test]
@@ -125,10 +117,12 @@ mod tests {
             envs: 1,
             rewards: &[1.0],
             values: &[0.0, 0.0],
-            dones: &[false; 2],
             truncated: &[false; 2],
             bootstrap: &[0.0; 2],
         };
-        assert!(matches!(gae(&r, 0.9, 0.9), Err(LearnerError::Shape { .. })));
+        assert!(matches!(
+            gae(&r, 0.9, 0.9),
+            Err(LearnerError::Policy(unidex_common::policy::PolicyError::Shape { .. }))
+        ));
     }
 }

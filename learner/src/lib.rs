@@ -3,7 +3,7 @@
 //! The PPO teacher's learner core (UniDexGrasp §B.2, Table 3); the networks it trains and their
 //! presets are [`unidex_common::policy`], shared with the actors. Each module has one job:
 //!
-//! - [`gae`]: generalised advantage estimation over a `[steps, envs]` chunk.
+//! - [`gae`](mod@gae): generalised advantage estimation over a `[steps, envs]` chunk.
 //! - [`ppo`]: the update ([`Ppo`]): clipped surrogate, value loss, KL-adaptive learning rate,
 //!   gradient clipping, Adam; optimiser state as safetensors bytes.
 //! - [`adam`]: Adam over the flat parameter buffer, with exportable moments.

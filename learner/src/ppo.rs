@@ -18,7 +18,7 @@ use serde::Serialize;
 
 use crate::adam::{Adam, grad_norm};
 use unidex_common::policy::mlp::MlpCache;
-use unidex_common::policy::{ActorCritic, HALF_LN_TAU, Observations, PolicyDims, PpoConfig};
+use unidex_common::policy::{ActorCritic, HALF_LN_TAU, Observations, PolicyDims, PolicyError, PpoConfig};
 
 use crate::LearnerError;
 
@@ -429,14 +429,18 @@ impl Ppo {
         let mut adam = self.adam.clone();
         let meta = adam.load_safetensors(self.policy.layout(), bytes)?;
         let get = |k: &str| {
-            meta.get(k).ok_or_else(|| LearnerError::Safetensors {
-                what: format!("metadata {k:?}"),
-                reason: "missing".into(),
+            meta.get(k).ok_or_else(|| {
+                LearnerError::from(PolicyError::Safetensors {
+                    what: format!("metadata {k:?}"),
+                    reason: "missing".into(),
+                })
             })
         };
-        let bad = |k: &str| LearnerError::Safetensors {
-            what: format!("metadata {k:?}"),
-            reason: "unparsable".into(),
+        let bad = |k: &str| {
+            LearnerError::from(PolicyError::Safetensors {
+                what: format!("metadata {k:?}"),
+                reason: "unparsable".into(),
+            })
         };
         let lr: f32 = get("lr")?.parse().map_err(|_| bad("lr"))?;
         let updates: u64 = get("updates")?.parse().map_err(|_| bad("updates"))?;
@@ -823,7 +827,7 @@ mod tests {
         }
         let mut short = good.clone();
         short.returns.pop();
-        assert!(matches!(ppo.update(&short), Err(LearnerError::Shape { .. })));
+        assert!(matches!(ppo.update(&short), Err(LearnerError::Policy(PolicyError::Shape { .. }))));
         assert_eq!(ppo.policy().params(), weights.as_slice());
         assert_eq!(ppo.policy().normalizer().count(), 0.0);
         assert_eq!(ppo.updates(), 0);

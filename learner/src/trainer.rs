@@ -11,8 +11,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
-use unidex_common::env::RewardTerms;
-use unidex_common::msg::{EpisodeSummary, Keys, Losses, Metrics, RolloutChunk, WeightsMsg};
+use unidex_common::env::{EpisodeStats, RewardTerms};
+use unidex_common::msg::{Keys, Losses, Metrics, RolloutChunk, WeightsMsg};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -36,8 +36,6 @@ pub struct TrainerConfig {
     pub ppo: PpoConfig,
     /// Observation and action widths of the run's environments.
     pub dims: PolicyDims,
-    /// Samples (steps × envs) gathered before each update.
-    pub samples_per_update: usize,
     /// Chunks more than this many versions behind are dropped.
     pub max_staleness: u64,
     /// Where checkpoints go (none: no checkpoints).
@@ -116,14 +114,9 @@ impl Trainer {
         self.ppo.updates()
     }
 
-    /// The current weights as a message.
-    pub fn weights(&self) -> anyhow::Result<WeightsMsg> {
-        Ok(WeightsMsg {
-            version: self.version(),
-            config: serde_json::to_string(self.ppo.config())?,
-            config_hash: self.ppo.config().hash(),
-            tensors: self.ppo.policy().to_safetensors()?,
-        })
+    /// The current weights as a message's bytes.
+    pub fn weights(&self) -> anyhow::Result<Vec<u8>> {
+        Ok(WeightsMsg::encode(self.ppo.policy(), self.version(), self.ppo.config())?)
     }
 
     /// Takes a chunk's bytes: refused (undecodable, foreign, NaN, wrong widths) and stale ones
@@ -159,7 +152,7 @@ impl Trainer {
 
     /// Whether enough samples wait for an update.
     pub fn ready(&self) -> bool {
-        self.pending_samples >= self.cfg.samples_per_update
+        self.pending_samples >= self.cfg.ppo.samples_per_update
     }
 
     /// One PPO update on the pending chunks; the metrics of it.
@@ -212,7 +205,7 @@ impl Trainer {
     /// [`BEST_EVAL_WINDOW`]: a success rate above the best so far becomes the best, and the
     /// current weights a whole checkpoint in `checkpoint_dir/best` (`env rollout --policy
     /// checkpoint --checkpoint D/best` acts with it). PPO can lose a grasp it had minutes
-    /// before (`BENCHMARKS.md`, "Eighth session"); the last checkpoint alone would keep only
+    /// before (`BENCHMARKS.md`, "Run C, a reverse start curriculum"); the last checkpoint alone would keep only
     /// what the run ended with. The window's episodes were played by the few versions before
     /// the one written.
     pub fn keep_best(&mut self) -> anyhow::Result<()> {
@@ -248,7 +241,7 @@ impl Trainer {
 struct BatchSummary {
     training: EpisodeTally,
     eval: EpisodeTally,
-    term_sums: [f64; 4],
+    term_sums: [f64; RewardTerms::NAMES.len()],
 }
 
 /// Counts and sums over finished episodes.
@@ -277,7 +270,7 @@ impl EpisodeTally {
         Some(rate)
     }
 
-    fn add(&mut self, episodes: &[EpisodeSummary]) {
+    fn add(&mut self, episodes: &[EpisodeStats]) {
         for e in episodes {
             self.episodes += 1;
             self.successes += u64::from(e.success);
@@ -300,13 +293,11 @@ fn batch_of(chunks: &[RolloutChunk], cfg: &PpoConfig) -> anyhow::Result<(PpoBatc
     let mut s = BatchSummary::default();
     for c in chunks {
         let truncated: Vec<bool> = c.truncated.iter().map(|&f| f == 1).collect();
-        let terminal: Vec<bool> = c.dones.iter().zip(&truncated).map(|(&d, &t)| d == 1 && !t).collect();
         let rollout = Rollout {
             steps: c.steps,
             envs: c.envs,
             rewards: &c.rewards,
             values: &c.values,
-            dones: &terminal,
             truncated: &truncated,
             bootstrap: &c.bootstrap,
         };
@@ -322,7 +313,7 @@ fn batch_of(chunks: &[RolloutChunk], cfg: &PpoConfig) -> anyhow::Result<(PpoBatc
         b.returns.extend(ret);
         s.training.add(&c.episodes);
         s.eval.add(&c.eval_episodes);
-        for row in c.reward_terms.chunks_exact(4) {
+        for row in c.reward_terms.chunks_exact(RewardTerms::NAMES.len()) {
             for (sum, v) in s.term_sums.iter_mut().zip(row) {
                 *sum += f64::from(*v);
             }
@@ -348,7 +339,7 @@ pub fn run(
     let weights = session.declare_publisher(keys.weights()).congestion_control(block).wait().map_err(zerr)?;
     let metrics = session.declare_publisher(keys.metrics()).congestion_control(block).wait().map_err(zerr)?;
     let publish_weights =
-        |t: &Trainer| -> anyhow::Result<()> { weights.put(t.weights()?.encode()?).wait().map_err(zerr) };
+        |t: &Trainer| -> anyhow::Result<()> { weights.put(t.weights()?).wait().map_err(zerr) };
     publish_weights(trainer)?;
     tracing::info!(version = trainer.version(), "weights published; waiting for rollouts");
     // A joining actor gets the current weights at once (below); this slow republish is the
@@ -382,7 +373,8 @@ pub fn run(
             tracing::info!(
                 version = m.version,
                 fps = m.fps as u64,
-                success = m.success_rate.unwrap_or(f64::NAN),
+                // No episode has finished yet: a dash, not NaN.
+                success = %m.success_rate.map_or_else(|| "–".to_owned(), |s| format!("{s:.3}")),
                 "update"
             );
             if trainer.cfg.checkpoint_every > 0 && m.updates % trainer.cfg.checkpoint_every == 0 {

@@ -7,9 +7,9 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Translation3};
 use unidex_common::objects::{Category, SamplingParams, canonicalize, sample_surface};
-use unidex_proposer::{
-    AnnealParams, Annealer, Energy, EnergyWeights, InitParams, Initializer, ProposerError, SceneObject,
-    SynthHand,
+use unidex_proposer::ProposerError;
+use unidex_proposer::synth::{
+    AnnealParams, Annealer, Energy, EnergyWeights, InitParams, Initializer, SceneObject, SynthHand,
 };
 
 const GRASPS: u64 = 8;

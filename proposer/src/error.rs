@@ -2,10 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use unidex_actor::sim::SimError;
 use unidex_common::hand::HandError;
 use unidex_common::metrics::MetricError;
 use unidex_common::objects::ObjectError;
+use unidex_common::sim::SimError;
 
 /// An error of grasp synthesis, naming the hand, object or grasp concerned.
 #[derive(Debug, thiserror::Error)]
@@ -25,7 +25,7 @@ pub enum ProposerError {
     /// Reading or writing a file failed.
     #[error("{0}")]
     Io(#[from] std::io::Error),
-    /// A dataset file is not what [`crate::dataset`] writes: `problem` says what is wrong.
+    /// A dataset file is not what [`crate::synth::dataset`] writes: `problem` says what is wrong.
     #[error("not a grasp dataset file: {problem}")]
     BadDataset {
         /// What is wrong with it (a missing or misshapen tensor, bad metadata).

@@ -8,8 +8,10 @@ use std::sync::Mutex;
 use safetensors::SafeTensors;
 use safetensors::tensor::Dtype;
 use unidex_common::objects::{DecompositionCache, ObjectParams, bundled_set};
-use unidex_proposer::dataset::{DatasetManifest, MANIFEST, ObjectGrasps, TENSORS};
-use unidex_proposer::{AnnealParams, SynthHand, SynthObserver, SynthParams, Synthesizer, synthesize_into};
+use unidex_proposer::synth::dataset::{DatasetManifest, MANIFEST, ObjectGrasps, TENSORS};
+use unidex_proposer::synth::{
+    AnnealParams, SynthHand, SynthObserver, SynthParams, Synthesizer, synthesize_into,
+};
 
 /// Grasps per object: enough to see every tensor's shape, few enough to stay quick.
 const N: usize = 3;

@@ -3,8 +3,9 @@
 //! largest distance — the frontier — moves out each time the policy succeeds from its edge.
 //!
 //! A fixed mixture of distances (`EnvParams::near_clearance` alone) spends most episodes where
-//! the policy already succeeds or cannot yet: the seventh session's run learned its grasp from
-//! 0–1 cm but from 2 cm only a fifth of the time after 50 minutes (`BENCHMARKS.md`). The
+//! the policy already succeeds or cannot yet: run N learned its grasp from 0–1 cm but from 2 cm
+//! only a fifth of the time after 50 minutes (`BENCHMARKS.md`, "The approach — why a grasp
+//! from above failed, an outward start, a reach in the finger actions (2026-12-14)"). The
 //! frontier keeps half the open starts at the edge of what the policy can do.
 //!
 //! The state ([`Frontier`]) belongs to one vector of environments and lives in memory only:

@@ -1,6 +1,6 @@
 //! What can go wrong in an environment.
 
-use crate::sim::SimError;
+use unidex_common::sim::SimError;
 
 /// An environment error. A world that goes non-finite mid-episode is not one of these: it is
 /// rolled back, counted and ends the episode.

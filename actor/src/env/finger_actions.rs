@@ -29,7 +29,8 @@ pub enum FingerActions {
         scale: f32,
         /// Whether action 0 opens the hand while it is away from its goal. Default `null`:
         /// never, and a policy that descends with action 0 closes its fingers on the way
-        /// down and lands them on the object's top (BENCHMARKS, "Sixth session").
+        /// down and lands them on the object's top (BENCHMARKS, "Why the grip never met a lift,
+        /// …").
         #[serde(default, skip_serializing_if = "Option::is_none")]
         reach: Option<Reach>,
     },

@@ -6,12 +6,13 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unidex_common::env::{Goal, ObsField, RewardInputs, RewardTerms, reward_terms};
+use unidex_common::env::{EpisodeStats, Goal, ObsField, RewardInputs, RewardTerms, reward_terms};
+use unidex_common::objects::PreparedObject;
+use unidex_common::sim::{SimError, SimState, Tabletop, TopDownGrasp, drop_and_settle, uniform_rotation};
 
 use super::canonical::YawFrame;
 use super::object_pool::ObjectPool;
 use super::{EnvError, EnvParams, HandSetup};
-use crate::sim::{SimError, SimState, Tabletop, TopDownSqueeze, drop_and_settle, uniform_rotation};
 
 /// What one step of one environment produced.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -25,27 +26,6 @@ pub struct StepOutcome {
     pub truncated: bool,
     /// Statistics of the episode that just ended, if one did.
     pub episode: Option<EpisodeStats>,
-}
-
-/// Summary of one finished episode.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct EpisodeStats {
-    /// Sum of rewards.
-    pub episode_return: f32,
-    /// Sum of each reward term.
-    pub terms: RewardTerms,
-    /// Control steps taken.
-    pub length: u32,
-    /// The object ended within the success distance of its target (§C.3.2).
-    pub success: bool,
-    /// Final object–target distance (m).
-    pub final_distance: f32,
-    /// The episode was cut short because the physics went non-finite.
-    pub sim_failure: bool,
-    /// The episode began with the hand at its goal grasp (`EnvParams::start_at_goal`).
-    pub started_at_goal: bool,
-    /// How far from its goal pose the hand began (m; 0 at the goal grasp).
-    pub start_clearance: f32,
 }
 
 /// Where an episode began: with the environment's parameters, pool and goal, this and the
@@ -108,7 +88,8 @@ pub struct GraspEnv {
 #[derive(Clone, Debug, Default)]
 struct Episode {
     origin: EpisodeOrigin,
-    object: usize,
+    /// The object on the table (none before the first reset).
+    object: Option<Arc<PreparedObject>>,
     step: u32,
     target: Point3<f32>,
     goal: Option<Goal>,
@@ -174,7 +155,7 @@ impl GraspEnv {
     pub fn reset(&mut self) -> Result<(), EnvError> {
         let (rng_word_pos, start_limit) = (self.rng.get_word_pos(), self.start_limit);
         let index = self.rng.random_range(0..self.pool.len());
-        let object = Arc::clone(self.pool.get(index));
+        let object = Arc::clone(self.pool.get(index)?);
         // A fresh world per episode: rapier's contact and solver caches carry history, and an
         // episode must depend only on its seed and its actions (replay re-simulates it).
         let sim_error = |e| EnvError::Sim { object: object.id.clone(), source: e };
@@ -217,7 +198,7 @@ impl GraspEnv {
                 // Reach so the far edge lies under the fingers' first joints.
                 let half_width =
                     world_vertices.iter().map(|v| (v - start).xy().dot(&across.xy())).fold(0.0, f32::max);
-                let squeeze = TopDownSqueeze {
+                let squeeze = TopDownGrasp {
                     reach: (grasp.reach_to_far_edge - half_width).max(grasp.min_reach),
                     ..grasp.squeeze.clone()
                 };
@@ -270,7 +251,7 @@ impl GraspEnv {
         self.resets += 1;
         self.episode = Episode {
             origin,
-            object: index,
+            object: Some(object),
             step: 0,
             target: start + Vector3::new(0.0, 0.0, self.params.lift_height),
             goal: Some(goal),
@@ -329,18 +310,17 @@ impl GraspEnv {
             root_to_goal,
             &mut self.scratch.fingers,
         );
+        // Not `self.object()`: the world is borrowed.
+        let object = self.episode.object.as_deref().ok_or(EnvError::NotReset)?;
         let failed = match world.step(&root, &self.scratch.fingers) {
             Ok(()) => false,
             Err(SimError::NonFiniteState { bodies }) => {
                 self.counters.sim_failures += 1;
-                tracing::warn!(bodies, object = %self.pool.get(self.episode.object).id, "physics went non-finite; rolled back, ending the episode");
+                tracing::warn!(bodies, object = %object.id, "physics went non-finite; rolled back, ending the episode");
                 true
             }
             Err(e) => {
-                return Err(EnvError::Sim {
-                    object: self.pool.get(self.episode.object).id.clone(),
-                    source: e,
-                });
+                return Err(EnvError::Sim { object: object.id.clone(), source: e });
             }
         };
         world.state(&mut self.state);
@@ -365,19 +345,9 @@ impl GraspEnv {
         Ok(StepOutcome { reward, terms, truncated: ended, episode })
     }
 
-    /// Writes the current observation (length [`HandSetup::layout`]`.len()`) into `out`.
+    /// Writes the current observation (length [`HandSetup::layout`]`.len()`) into `out`; the
+    /// object's cloud is [`GraspEnv::object`]'s.
     pub fn observe(&mut self, out: &mut [f32]) {
-        self.observe_state(out);
-        let cloud = &self.pool.get(self.episode.object).cloud;
-        let range = self.hand.layout.range(ObsField::PointCloud);
-        for (o, v) in out[range].iter_mut().zip(cloud.points.iter().flat_map(|p| [p.x, p.y, p.z])) {
-            *o = v;
-        }
-    }
-
-    /// Writes every field but the point cloud, which is fixed for an episode: a buffer that
-    /// got the full [`GraspEnv::observe`] after the reset needs only this each step.
-    pub fn observe_state(&mut self, out: &mut [f32]) {
         let layout = &self.hand.layout;
         debug_assert_eq!(out.len(), layout.len());
         let yaw = self.episode.yaw;
@@ -477,9 +447,10 @@ impl GraspEnv {
         self.goal_override.as_ref()
     }
 
-    /// The current object (mesh, pieces, cloud).
-    pub fn object(&self) -> &unidex_common::objects::PreparedObject {
-        self.pool.get(self.episode.object)
+    /// The current object (mesh, pieces, cloud). Panics before the first
+    /// [`GraspEnv::reset`], which puts one on the table.
+    pub fn object(&self) -> &PreparedObject {
+        self.episode.object.as_deref().expect("an object is on the table once the environment is reset")
     }
 
     /// The simulator state after the last reset or step.
@@ -499,7 +470,7 @@ impl GraspEnv {
 
     /// The current object's id.
     pub fn object_id(&self) -> &str {
-        &self.pool.get(self.episode.object).id
+        &self.object().id
     }
 
     /// Bad input absorbed so far.

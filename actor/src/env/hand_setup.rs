@@ -3,6 +3,7 @@
 use nalgebra::Isometry3;
 use unidex_common::env::{ObsConfig, ObsLayout};
 use unidex_common::hand::{Actuation, HandModel, HandPoints, Kinematics};
+use unidex_common::policy::PolicyDims;
 
 use super::EnvError;
 
@@ -70,6 +71,12 @@ impl HandSetup {
     /// Number of actuators (the action length).
     pub fn action_len(&self) -> usize {
         self.actuation.len()
+    }
+
+    /// The widths a policy for this hand reads and writes: the observation vector (the
+    /// object's cloud goes through the PointNet beside it) and one action per actuator.
+    pub fn policy_dims(&self) -> PolicyDims {
+        PolicyDims { state: self.layout.len(), action: self.action_len() }
     }
 
     /// Finger position targets (rad) from finger actions in [−1, 1]: the actuator range mapped

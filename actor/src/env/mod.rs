@@ -1,4 +1,4 @@
-//! The grasping environment of §B.2 / §C.1 on top of [`crate::sim`]: episodes, observations,
+//! The grasping environment of §B.2 / §C.1 on top of [`unidex_common::sim`]: episodes, observations,
 //! rewards and state canonicalisation, one at a time or N in parallel.
 //!
 //! | file | concept |
@@ -32,7 +32,7 @@ pub use canonical::YawFrame;
 pub use curriculum::{Frontier, StartCurriculum};
 pub use error::EnvError;
 pub use finger_actions::{FingerActions, Reach};
-pub use grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};
+pub use grasp_env::{EnvCounters, EpisodeOrigin, GraspEnv, StepOutcome};
 pub use hand_setup::HandSetup;
 pub use object_pool::ObjectPool;
 pub use params::{Approach, DefaultGoal, EnvParams};

@@ -1,7 +1,11 @@
-//! The objects an environment draws from at each reset, prepared once and shared by all
-//! environments of a process.
+//! The objects an environment draws from at each reset, shared by all environments of a
+//! process and prepared (mesh, convex pieces, point cloud) the first time one is drawn.
+//!
+//! An actor that trains on the whole bundled set draws a few dozen of its 680 objects in its
+//! first minute: preparing them on first use lets it act within seconds of starting, where
+//! preparing every object up front took half a minute with a warm decomposition cache.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 use unidex_common::objects::{
@@ -10,10 +14,19 @@ use unidex_common::objects::{
 
 use super::EnvError;
 
-/// Prepared objects (scaled mesh, convex pieces, point cloud), shared read-only.
+/// The objects' entries and, once each is first used, its prepared form; shared read-only.
 #[derive(Clone, Debug)]
 pub struct ObjectPool {
-    objects: Vec<Arc<PreparedObject>>,
+    slots: Vec<Slot>,
+    /// How entries are prepared; `None` for a pool built from prepared objects.
+    preparation: Option<(ObjectParams, DecompositionCache)>,
+}
+
+#[derive(Clone, Debug)]
+struct Slot {
+    id: String,
+    entry: Option<ManifestEntry>,
+    prepared: OnceLock<Arc<PreparedObject>>,
 }
 
 impl ObjectPool {
@@ -22,28 +35,47 @@ impl ObjectPool {
         if objects.is_empty() {
             return Err(EnvError::NoObjects("the object list is empty".into()));
         }
-        Ok(Self { objects: objects.into_iter().map(Arc::new).collect() })
+        let slots = objects
+            .into_iter()
+            .map(|o| Slot { id: o.id.clone(), entry: None, prepared: OnceLock::from(Arc::new(o)) })
+            .collect();
+        Ok(Self { slots, preparation: None })
     }
 
-    /// Prepares `entries` in parallel (decomposition through `cache`), calling `tick` after
-    /// each. An object that fails to prepare is an error naming it: a set with a broken object
-    /// is fixed, not silently trained without it.
+    /// A pool of `entries`, each prepared (decomposition through `cache`) the first time
+    /// [`ObjectPool::get`] asks for it. Fails on an empty list. A broken object is an error
+    /// naming it at its first use: a set with a broken object is fixed, not silently trained
+    /// without it ([`ObjectPool::prepare`] finds every one up front).
+    pub fn lazy(
+        entries: &[&ManifestEntry],
+        params: &ObjectParams,
+        cache: &DecompositionCache,
+    ) -> Result<Self, EnvError> {
+        if entries.is_empty() {
+            return Err(EnvError::NoObjects("the object list is empty".into()));
+        }
+        let slots = entries
+            .iter()
+            .map(|e| Slot { id: e.id.clone(), entry: Some((*e).clone()), prepared: OnceLock::new() })
+            .collect();
+        Ok(Self { slots, preparation: Some((params.clone(), cache.clone())) })
+    }
+
+    /// [`ObjectPool::lazy`], with every object prepared now, in parallel, calling `tick` after
+    /// each: for runs that would rather fail at the start than at an object's first draw.
     pub fn prepare(
         entries: &[&ManifestEntry],
         params: &ObjectParams,
         cache: &DecompositionCache,
         tick: &(dyn Fn() + Sync),
     ) -> Result<Self, EnvError> {
-        let objects = entries
-            .par_iter()
-            .map(|entry| {
-                let prepared = entry.prepare(params, cache)?;
-                tracing::debug!(id = %entry.id, pieces = prepared.pieces.len(), "prepared object");
-                tick();
-                Ok(prepared)
-            })
-            .collect::<Result<Vec<_>, EnvError>>()?;
-        Self::new(objects)
+        let pool = Self::lazy(entries, params, cache)?;
+        (0..pool.len()).into_par_iter().try_for_each(|i| {
+            pool.get(i)?;
+            tick();
+            Ok::<_, EnvError>(())
+        })?;
+        Ok(pool)
     }
 
     /// The entries of `manifest` in `split` (all splits if `None`) whose category is one of
@@ -67,16 +99,31 @@ impl ObjectPool {
 
     /// Number of objects.
     pub fn len(&self) -> usize {
-        self.objects.len()
+        self.slots.len()
     }
 
     /// Whether the pool is empty (never: construction refuses that).
     pub fn is_empty(&self) -> bool {
-        self.objects.is_empty()
+        self.slots.is_empty()
     }
 
-    /// Object `i`.
-    pub fn get(&self, i: usize) -> &Arc<PreparedObject> {
-        &self.objects[i]
+    /// Object `i`'s id, prepared or not.
+    pub fn id(&self, i: usize) -> &str {
+        &self.slots[i].id
+    }
+
+    /// Object `i`, prepared now if this is its first use. Two environments that draw it at
+    /// once may both prepare it; the result is the same and one copy is kept.
+    pub fn get(&self, i: usize) -> Result<&Arc<PreparedObject>, EnvError> {
+        let slot = &self.slots[i];
+        if let Some(prepared) = slot.prepared.get() {
+            return Ok(prepared);
+        }
+        let (Some(entry), Some((params, cache))) = (&slot.entry, &self.preparation) else {
+            unreachable!("a slot without a prepared object has its entry")
+        };
+        let prepared = entry.prepare(params, cache)?;
+        tracing::debug!(id = %entry.id, pieces = prepared.pieces.len(), "prepared object");
+        Ok(slot.prepared.get_or_init(|| Arc::new(prepared)))
     }
 }

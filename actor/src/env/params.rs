@@ -3,9 +3,9 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use unidex_common::env::{Goal, ObsConfig, RewardParams};
+use unidex_common::sim::{SimParams, TopDownGrasp};
 
 use super::{EnvError, FingerActions, StartCurriculum};
-use crate::sim::{SimParams, TopDownSqueeze};
 
 /// Parameters of the grasping environment (§B.2, §C.1). Lengths in metres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -152,7 +152,8 @@ impl EnvParams {
 pub enum Approach {
     /// Straight above the goal root. Right for a grasp from above (the default goal's);
     /// for a grasp from the side the open fingers come down through the object's top, and
-    /// rapier's joints give way under them (BENCHMARKS, "Seventh session"). The default.
+    /// rapier's joints give way under them (BENCHMARKS, "The approach — why a grasp from
+    /// above failed, …"). The default.
     #[default]
     Above,
     /// Backed away from the object: on the line from the settled object's centre through the
@@ -173,14 +174,14 @@ impl Approach {
 }
 
 /// The goal an episode gets when none is given: the top-down squeeze of
-/// [`TopDownSqueeze`] over the settled object, the hand closing across the object's narrower
+/// [`TopDownGrasp`] over the settled object, the hand closing across the object's narrower
 /// horizontal side (in one of its two senses, at random).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DefaultGoal {
     /// Finger flexion, thumb targets and root height of the squeeze (its `reach` is set per
     /// object from the two fields below).
-    pub squeeze: TopDownSqueeze,
+    pub squeeze: TopDownGrasp,
     /// Distance from the hand root to the object's far edge along the fingers (m): the edge
     /// then lies under the proximal phalanges. Default 0.14.
     pub reach_to_far_edge: f32,
@@ -192,7 +193,7 @@ impl Default for DefaultGoal {
     fn default() -> Self {
         // The thumb swings further into opposition than the squeeze's own default: measured
         // on the bundled boxes and cylinders with `unidex env rollout --policy scripted`.
-        let squeeze = TopDownSqueeze { thumb: [1.0, 1.0, 0.1, 0.3, -0.5], ..TopDownSqueeze::default() };
+        let squeeze = TopDownGrasp { thumb: [1.0, 1.0, 0.1, 0.3, -0.5], ..TopDownGrasp::default() };
         Self { squeeze, reach_to_far_edge: 0.14, min_reach: 0.06 }
     }
 }

@@ -1,7 +1,7 @@
 //! A scripted grasp policy: descend onto the goal pose, close the fingers to the goal's joint
 //! angles, lift the object to its target. It reads only the observation (canonical frame) and
 //! the episode step, as a learned policy would; with the default goal (the top-down squeeze of
-//! [`crate::sim::TopDownSqueeze`]) it is the proof that the physics can grasp.
+//! [`unidex_common::sim::TopDownGrasp`]) it is the proof that the physics can grasp.
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use unidex_common::env::ObsField;

@@ -4,12 +4,13 @@
 use std::sync::Arc;
 
 use rayon::prelude::*;
+use unidex_common::env::{EpisodeStats, RewardTerms};
+use unidex_common::sim::SimState;
 
 use super::curriculum::Frontier;
-use super::grasp_env::{EnvCounters, EpisodeOrigin, EpisodeStats, GraspEnv, StepOutcome};
+use super::grasp_env::{EnvCounters, EpisodeOrigin, GraspEnv, StepOutcome};
 use super::object_pool::ObjectPool;
 use super::{EnvError, EnvParams, HandSetup};
-use crate::sim::SimState;
 
 /// What one environment did at the last step, kept while tracing is on (a recorder's input):
 /// the state is the one the step ended in, before any automatic reset.
@@ -77,7 +78,7 @@ impl VecEnv {
             final_observations: observations.clone(),
             observations,
             rewards: vec![0.0; n],
-            reward_terms: vec![0.0; n * 4],
+            reward_terms: vec![0.0; n * RewardTerms::NAMES.len()],
             truncated: vec![false; n],
             finished: Vec::new(),
             traces: None,
@@ -115,7 +116,7 @@ impl VecEnv {
             .zip(self.observations.par_chunks_mut(o_len))
             .zip(self.final_observations.par_chunks_mut(o_len))
             .zip(self.rewards.par_iter_mut())
-            .zip(self.reward_terms.par_chunks_mut(4))
+            .zip(self.reward_terms.par_chunks_mut(RewardTerms::NAMES.len()))
             .zip(self.truncated.par_iter_mut())
             .map(|((((((env, action), obs), final_obs), reward), terms), truncated)| {
                 let out = env.step(action)?;
@@ -132,11 +133,8 @@ impl VecEnv {
                 if out.truncated {
                     env.observe(final_obs);
                     env.reset()?;
-                    env.observe(obs);
-                } else {
-                    // The row already holds this episode's point cloud.
-                    env.observe_state(obs);
                 }
+                env.observe(obs);
                 Ok((out.episode, trace))
             })
             .collect::<Result<_, EnvError>>()?;

@@ -5,7 +5,7 @@
 use unidex_common::env::Goal;
 use unidex_common::record::{EpisodeStart, Recording, StepRecord, Topic};
 
-use super::{ResimError, isometry};
+use super::ResimError;
 
 /// The hand at step `step` (1-based, as recorded) of episode `episode` (0-based, in recording
 /// order) as a goal: its root pose in the object's frame at that step, and its joints.
@@ -23,7 +23,7 @@ pub fn goal_at(rec: &Recording, episode: usize, step: u32) -> Result<Goal, Resim
         }
         let s: StepRecord = rec.decode(&m)?;
         if (s.env, s.episode, s.step) == (start.env, start.episode, step) {
-            let root_in_object = isometry(&s.state.object).inverse() * isometry(&s.state.root);
+            let root_in_object = s.state.object.inverse() * s.state.root;
             return Ok(Goal { root_in_object, joints: s.state.joints });
         }
     }

@@ -6,10 +6,9 @@ use std::path::Path;
 use nalgebra::{Isometry3, Translation3};
 use unidex_common::record::foxglove::{self, FrameTransforms, SceneUpdate, Time};
 use unidex_common::record::{
-    EnvSetup, EpisodeEnd, EpisodeStart, RecordError, Recorder, RecordingInfo, StepRecord, Topic,
+    EnvSetup, EpisodeEnd, EpisodeStart, Pose, RecordError, Recorder, RecordingInfo, StepRecord, Topic,
 };
 
-use super::{pose, state_record, terms_record};
 use crate::env::{GraspEnv, VecEnv};
 
 /// Records a [`VecEnv`] (which it switches to tracing). Message times are simulated time:
@@ -56,22 +55,13 @@ impl EnvRecorder {
                 step: trace.step,
                 action: trace.action.clone(),
                 reward: trace.outcome.reward,
-                terms: terms_record(&trace.outcome.terms),
-                state: state_record(&trace.state),
+                terms: trace.outcome.terms,
+                state: trace.state.clone(),
             };
             self.recorder.write_json(Topic::Step, time, &step)?;
             self.transforms(env, vec, &trace.state)?;
             if let Some(stats) = trace.outcome.episode {
-                let end = EpisodeEnd {
-                    env,
-                    episode: trace.origin.episode,
-                    episode_return: stats.episode_return,
-                    terms: terms_record(&stats.terms),
-                    length: stats.length,
-                    success: stats.success,
-                    final_distance: stats.final_distance,
-                    sim_failure: stats.sim_failure,
-                };
+                let end = EpisodeEnd { env, episode: trace.origin.episode, stats };
                 self.recorder.write_json(Topic::EpisodeEnd, time, &end)?;
                 // The env has reset: its next episode starts at this same time.
                 self.episode_start(env, vec.env(i))?;
@@ -99,9 +89,9 @@ impl EnvRecorder {
             rng_word_pos: origin.rng_word_pos.to_string(),
             object: e.object().id.clone(),
             object_index: origin.object_index as u32,
-            goal: e.goal_override().map(|g| (pose(&g.root_in_object), g.joints.clone())),
+            goal: e.goal_override().map(|g| (Pose::from(&g.root_in_object), g.joints.clone())),
             start_limit: origin.start_limit,
-            state: state_record(e.state()),
+            state: e.state().clone(),
         };
         let time_ns = self.t * self.step_ns;
         self.recorder.write_json(Topic::EpisodeStart, time_ns, &start)?;
@@ -118,7 +108,7 @@ impl EnvRecorder {
         &mut self,
         env: u32,
         vec: &VecEnv,
-        state: &crate::sim::SimState,
+        state: &unidex_common::sim::SimState,
     ) -> Result<(), RecordError> {
         let time = self.time();
         let hand = vec.hand();

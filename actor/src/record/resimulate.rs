@@ -15,7 +15,6 @@ use unidex_common::env::Goal;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, bundled_set};
 use unidex_common::record::{EnvSetup, EpisodeStart, RecordError, Recording, StepRecord, Topic};
 
-use super::{isometry, state_record, terms_record};
 use crate::env::{EnvError, EnvParams, EpisodeOrigin, GraspEnv, HandSetup, ObjectPool};
 
 /// What re-simulation found.
@@ -77,7 +76,7 @@ pub fn env_setup(params: &EnvParams, manifest: Option<&Path>, pool: &ObjectPool)
         params: serde_json::to_value(params).expect("parameters serialise"),
         hand: "shadow_hand".into(),
         manifest: manifest.map(|p| p.display().to_string()),
-        objects: (0..pool.len()).map(|i| pool.get(i).id.clone()).collect(),
+        objects: (0..pool.len()).map(|i| pool.id(i).to_owned()).collect(),
         control_dt: params.sim.control_dt(),
     }
 }
@@ -145,7 +144,8 @@ fn recorded_pool(setup: &EnvSetup, path: &Path) -> Result<ObjectPool, ResimError
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(ObjectPool::prepare(&entries, &ObjectParams::default(), &DecompositionCache::user_default(), &|| ())?)
+    // Only the objects the recorded episodes drew are prepared.
+    Ok(ObjectPool::lazy(&entries, &ObjectParams::default(), &DecompositionCache::user_default())?)
 }
 
 /// Re-runs one episode; the first difference, if any.
@@ -175,10 +175,10 @@ fn replay_episode(
         start_limit: start.start_limit,
     });
     env.set_goal(
-        start.goal.as_ref().map(|(p, joints)| Goal { root_in_object: isometry(p), joints: joints.clone() }),
+        start.goal.as_ref().map(|(p, joints)| Goal { root_in_object: p.into(), joints: joints.clone() }),
     );
     env.reset()?;
-    if let Some(d) = difference(&as_written(&start.state), &as_written(&state_record(env.state())), "state") {
+    if let Some(d) = difference(&as_written(&start.state), &as_written(env.state()), "state") {
         return Ok(Some(mismatch(0, d)));
     }
     for want in recorded {
@@ -192,8 +192,8 @@ fn replay_episode(
             step: env.episode_step(),
             action,
             reward: out.reward,
-            terms: terms_record(&out.terms),
-            state: state_record(env.state()),
+            terms: out.terms,
+            state: env.state().clone(),
         };
         if let Some(d) = difference(want, &as_written(&got), "") {
             return Ok(Some(mismatch(step, d)));

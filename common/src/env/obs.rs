@@ -6,6 +6,11 @@
 //! root as 3×3 matrices (row-major, continuous for networks), fingertips and the object as unit
 //! quaternions (w, x, y, z) as in Table 1. All world quantities are in the canonical frame (see
 //! the actor's state canonicalisation), positions in metres.
+//!
+//! The object's point cloud (object frame, [`ObsConfig::cloud_points`] points) is part of what
+//! the teacher observes but not of this vector: it is constant for an object, so it is read
+//! from the object once (and its PointNet feature computed once per weights version), not
+//! copied into every step's row.
 
 use std::ops::Range;
 
@@ -18,7 +23,8 @@ pub struct ObsConfig {
     /// Include the goal (hand root pose in the object frame + joint angles). Default true;
     /// false for the non-goal-conditioned variant.
     pub goal: bool,
-    /// Include the object point cloud (object frame). Default true (the teacher's input).
+    /// Observe the object point cloud (object frame), beside the vector. Default true (the
+    /// teacher's input).
     pub point_cloud: bool,
     /// Points in the cloud. Default 2048 (§C.1).
     pub cloud_points: usize,
@@ -72,8 +78,6 @@ pub enum ObsField {
     GoalRootRot,
     /// Goal joint angles (rad).
     GoalJoints,
-    /// Object surface points in the object frame (m), 3 per point.
-    PointCloud,
 }
 
 /// How a field's size is found.
@@ -83,7 +87,6 @@ enum Size {
     PerJoint,
     PerActuator,
     PerFingertip(usize),
-    PerCloudPoint,
 }
 
 /// The order of the observation; the one place it is written down.
@@ -107,7 +110,6 @@ const FIELDS: &[(ObsField, Size)] = &[
     (ObsField::GoalRootPos, Size::Fixed(3)),
     (ObsField::GoalRootRot, Size::Fixed(9)),
     (ObsField::GoalJoints, Size::PerJoint),
-    (ObsField::PointCloud, Size::PerCloudPoint),
 ];
 
 /// Offsets of every field in the flat observation vector for one hand and config.
@@ -115,6 +117,7 @@ const FIELDS: &[(ObsField, Size)] = &[
 pub struct ObsLayout {
     fields: Vec<(ObsField, Range<usize>)>,
     len: usize,
+    cloud_points: usize,
 }
 
 impl ObsLayout {
@@ -126,7 +129,6 @@ impl ObsLayout {
         for &(field, size) in FIELDS {
             let enabled = match field {
                 ObsField::GoalRootPos | ObsField::GoalRootRot | ObsField::GoalJoints => config.goal,
-                ObsField::PointCloud => config.point_cloud,
                 _ => true,
             };
             let n = if !enabled {
@@ -137,13 +139,13 @@ impl ObsLayout {
                     Size::PerJoint => joints,
                     Size::PerActuator => actuators,
                     Size::PerFingertip(k) => k * fingertips,
-                    Size::PerCloudPoint => 3 * config.cloud_points,
                 }
             };
             fields.push((field, at..at + n));
             at += n;
         }
-        Self { fields, len: at }
+        let cloud_points = if config.point_cloud { config.cloud_points } else { 0 };
+        Self { fields, len: at, cloud_points }
     }
 
     /// The range of `field` (empty when the config leaves it out).
@@ -166,10 +168,10 @@ impl ObsLayout {
         self.len == 0
     }
 
-    /// Length of everything before the point cloud: the part an MLP reads directly while a
-    /// PointNet reads the cloud.
-    pub fn state_len(&self) -> usize {
-        self.range(ObsField::PointCloud).start
+    /// Points of the object cloud observed beside the vector (0: none), the first this many
+    /// of the object's sampled cloud.
+    pub fn cloud_points(&self) -> usize {
+        self.cloud_points
     }
 }
 
@@ -186,10 +188,10 @@ mod tests {
             at = r.end;
         }
         assert_eq!(at, layout.len());
-        // Table 1 (22 joints observed) + object oracle 13 + goal 3 + 9 + 22 + cloud 3 · 2048.
+        // Table 1 (22 joints observed) + object oracle 13 + goal 3 + 9 + 22; the cloud beside.
         let robot = 22 + 22 + 24 + 5 * (3 + 4 + 3 + 3 + 3 + 3) + 3 + 9 + 24;
-        assert_eq!(layout.state_len(), robot + 13 + 34);
-        assert_eq!(layout.len(), layout.state_len() + 3 * 2048);
+        assert_eq!(layout.len(), robot + 13 + 34);
+        assert_eq!(layout.cloud_points(), 2048);
         assert_eq!(layout.range(ObsField::JointPos), 0..22);
     }
 
@@ -198,8 +200,7 @@ mod tests {
         let layout =
             ObsLayout::new(22, 24, 5, &ObsConfig { goal: false, point_cloud: false, cloud_points: 2048 });
         assert!(layout.range(ObsField::GoalJoints).is_empty());
-        assert!(layout.range(ObsField::PointCloud).is_empty());
-        assert_eq!(layout.len(), layout.state_len());
+        assert_eq!(layout.cloud_points(), 0);
     }
 
     #[test]

@@ -86,8 +86,9 @@ pub struct RewardInputs<'a> {
     pub root_force_z: f32,
 }
 
-/// The four reward terms of one step.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// The four reward terms of one step (or their sums over an episode). The one definition of
+/// the terms: every message, recording and report names them as [`RewardTerms::NAMES`] does.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RewardTerms {
     /// r_goal (eq. 2).
     pub goal: f32,
@@ -96,6 +97,7 @@ pub struct RewardTerms {
     /// r_lift (eq. 5).
     pub lift: f32,
     /// r_move (eq. 6).
+    #[serde(rename = "move")]
     pub moving: f32,
 }
 

@@ -23,12 +23,16 @@ pub struct Kinematics<T: RealField + Copy> {
 struct LinkFrame<T: RealField + Copy> {
     parent: Option<usize>,
     origin: Isometry3<T>,
-    motion: Option<(usize, Motion<T>)>,
+    motion: Option<(usize, JointMotion<T>)>,
 }
 
-#[derive(Clone, Copy, Debug)]
-enum Motion<T: RealField + Copy> {
+/// How a joint moves its child link, in the child's frame: what forward kinematics applies
+/// and what a Jacobian differentiates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum JointMotion<T: RealField + Copy> {
+    /// A rotation by the joint value (rad) about this unit axis.
     Rotate(Unit<Vector3<T>>),
+    /// A translation by the joint value (m) along this unit axis.
     Translate(Vector3<T>),
 }
 
@@ -48,8 +52,8 @@ impl<T: RealField + Copy> Kinematics<T> {
                     let joint = &model.joints[j];
                     let axis: Unit<Vector3<T>> = Unit::new_unchecked(convert(joint.axis.into_inner()));
                     let motion = match joint.kind {
-                        JointKind::Revolute | JointKind::Continuous => Motion::Rotate(axis),
-                        JointKind::Prismatic => Motion::Translate(axis.into_inner()),
+                        JointKind::Revolute | JointKind::Continuous => JointMotion::Rotate(axis),
+                        JointKind::Prismatic => JointMotion::Translate(axis.into_inner()),
                     };
                     (j, motion)
                 }),
@@ -66,6 +70,17 @@ impl<T: RealField + Copy> Kinematics<T> {
     /// Number of joint values per hand state.
     pub fn dof(&self) -> usize {
         self.dof
+    }
+
+    /// Link `link`'s parent (`None` for the root). Parents come before their children.
+    pub fn parent(&self, link: usize) -> Option<usize> {
+        self.links[link].parent
+    }
+
+    /// How link `link` moves relative to its parent: its joint's index and motion (`None`
+    /// for a fixed link or the root).
+    pub fn motion(&self, link: usize) -> Option<(usize, JointMotion<T>)> {
+        self.links[link].motion
     }
 
     /// World pose of every link of one hand: `out[l]` for link `l`.
@@ -89,8 +104,10 @@ impl<T: RealField + Copy> Kinematics<T> {
             };
             out[l] = match link.motion {
                 None => base,
-                Some((j, Motion::Rotate(axis))) => base * UnitQuaternion::from_axis_angle(&axis, joints[j]),
-                Some((j, Motion::Translate(axis))) => base * Translation3::from(axis * joints[j]),
+                Some((j, JointMotion::Rotate(axis))) => {
+                    base * UnitQuaternion::from_axis_angle(&axis, joints[j])
+                }
+                Some((j, JointMotion::Translate(axis))) => base * Translation3::from(axis * joints[j]),
             };
         }
     }

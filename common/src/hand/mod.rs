@@ -20,7 +20,7 @@ pub mod urdf;
 
 pub use actuation::{Actuation, Actuator, ActuatorTarget};
 pub use error::HandError;
-pub use kinematics::{Kinematics, points_in_world};
+pub use kinematics::{JointMotion, Kinematics, points_in_world};
 pub use model::{HandModel, Joint, JointKind, Link, Mimic, Primitive, ROOT_DOF_NAMES};
 pub use points::{HandPoints, LinkPoint};
 pub use sdf::HandSdf;

@@ -103,6 +103,52 @@ pub enum Primitive {
     },
 }
 
+impl Primitive {
+    /// The point of this primitive, on a link at world pose `pose`, with the lowest world z:
+    /// what the table energy pulls up and the table-penetration metric measures.
+    ///
+    /// The lowest point of a rigid convex body moves, to first order, like the body point that is
+    /// lowest now (the envelope theorem), so the table energy's gradient treats it as a point
+    /// fixed to the link.
+    #[must_use]
+    pub fn lowest_point(&self, pose: &Isometry3<f64>) -> Point3<f64> {
+        let down = -Vector3::z();
+        match self {
+            Primitive::Sphere { center, radius } => pose * center + down * *radius,
+            Primitive::Capsule { a, b, radius } => {
+                let (a, b) = (pose * a, pose * b);
+                (if a.z <= b.z { a } else { b }) + down * *radius
+            }
+            Primitive::Cuboid { pose: local, half_extents } => {
+                let world = pose * local;
+                let axes = world.rotation.to_rotation_matrix();
+                // Along each box axis, the half that points down.
+                let offset = (0..3)
+                    .map(|k| {
+                        let axis = axes.matrix().column(k).into_owned();
+                        axis * (-axis.z.signum() * half_extents[k])
+                    })
+                    .sum::<Vector3<f64>>();
+                Point3::from(world.translation.vector + offset)
+            }
+            Primitive::Cylinder { pose: local, radius, half_length } => {
+                let world = pose * local;
+                let axis = world.rotation * Vector3::z();
+                let cap = Point3::from(world.translation.vector) - axis * (axis.z.signum() * half_length);
+                // The rim point below the lower cap's centre: `down` without its axial part.
+                let radial = down - axis * down.dot(&axis);
+                let norm = radial.norm();
+                if norm > 0.0 { cap + radial * (*radius / norm) } else { cap }
+            }
+            Primitive::ConvexHull { points } => points
+                .iter()
+                .map(|q| pose * q)
+                .min_by(|a, b| a.z.total_cmp(&b.z))
+                .unwrap_or_else(|| Point3::from(pose.translation.vector)),
+        }
+    }
+}
+
 /// A rigid body of the hand.
 #[derive(Clone, Debug, Serialize)]
 pub struct Link {
@@ -195,3 +241,72 @@ pub(crate) fn join_names<'a>(names: impl Iterator<Item = &'a str>) -> String {
 
 /// The bundled ShadowHand URDF text.
 pub const SHADOW_HAND_URDF: &str = include_str!("../../assets/shadow_hand.urdf");
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    use super::*;
+
+    /// Each primitive's lowest point is no higher than any of many points sampled on it.
+    #[test]
+    fn lowest_points_are_lowest() {
+        let pose = Isometry3::from_parts(
+            Translation3::new(0.1, -0.2, 0.3),
+            UnitQuaternion::from_euler_angles(0.4, -0.9, 1.3),
+        );
+        let local = Isometry3::from_parts(
+            Translation3::new(0.01, 0.0, 0.02),
+            UnitQuaternion::from_euler_angles(0.2, 0.5, 0.0),
+        );
+        let prims = [
+            Primitive::Sphere { center: Point3::new(0.0, 0.01, 0.0), radius: 0.02 },
+            Primitive::Capsule { a: Point3::origin(), b: Point3::new(0.0, 0.0, 0.05), radius: 0.01 },
+            Primitive::Cuboid { pose: local, half_extents: Vector3::new(0.03, 0.01, 0.02) },
+            Primitive::Cylinder { pose: local, radius: 0.02, half_length: 0.03 },
+        ];
+        for p in &prims {
+            let low = p.lowest_point(&pose).z;
+            let hand_to_world = pose;
+            // Dense samples of each surface, by its own parametrisation.
+            let samples: Vec<Point3<f64>> = sample_surface(p);
+            let min = samples.iter().map(|q| (hand_to_world * q).z).fold(f64::INFINITY, f64::min);
+            assert!(low <= min + 1e-12 && low > min - 2e-4, "{p:?}: {low} vs sampled {min}");
+        }
+    }
+
+    fn sample_surface(p: &Primitive) -> Vec<Point3<f64>> {
+        let n = 60;
+        let angles = |i: usize| i as f64 / n as f64 * std::f64::consts::TAU;
+        let sphere = |c: Point3<f64>, r: f64| {
+            (0..n).flat_map(move |i| {
+                (0..n).map(move |j| {
+                    let (t, f) = (angles(i) / 2.0, angles(j));
+                    c + Vector3::new(t.sin() * f.cos(), t.sin() * f.sin(), t.cos()) * r
+                })
+            })
+        };
+        match p {
+            Primitive::Sphere { center, radius } => sphere(*center, *radius).collect(),
+            Primitive::Capsule { a, b, radius } => sphere(*a, *radius).chain(sphere(*b, *radius)).collect(),
+            Primitive::Cuboid { pose, half_extents } => (0..8)
+                .map(|i| {
+                    let s = |k: usize| if i >> k & 1 == 1 { 1.0 } else { -1.0 };
+                    pose * Point3::new(s(0) * half_extents.x, s(1) * half_extents.y, s(2) * half_extents.z)
+                })
+                .collect(),
+            Primitive::Cylinder { pose, radius, half_length } => (0..n)
+                .flat_map(|i| {
+                    [-1.0, 1.0].map(|s| {
+                        pose * Point3::new(
+                            radius * angles(i).cos(),
+                            radius * angles(i).sin(),
+                            s * half_length,
+                        )
+                    })
+                })
+                .collect(),
+            Primitive::ConvexHull { points } => points.clone(),
+        }
+    }
+}

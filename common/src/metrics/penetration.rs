@@ -1,10 +1,10 @@
 //! How deep a grasp goes where it must not: into the object, and below the table
 //! (UniDexGrasp §C.3.1; the two figures that gate [`q1`](super::q1)).
 
-use nalgebra::{Isometry3, Point3, Vector3, convert};
+use nalgebra::{Isometry3, Point3, convert};
 
 use super::MetricError;
-use crate::hand::{HandError, HandModel, HandSdf, Primitive};
+use crate::hand::{HandError, HandModel, HandSdf};
 
 /// The object penetration depth: the deepest any of `points` (the object's surface cloud)
 /// lies inside the hand whose link poses are `link_poses`, by the hand SDF (m; 0 when none
@@ -44,7 +44,10 @@ pub fn table_penetration(
         .links
         .iter()
         .zip(link_poses)
-        .flat_map(|(link, pose)| link.collision.iter().map(move |p| lowest_z(p, pose)))
+        .flat_map(|(link, pose)| {
+            let pose: Isometry3<f64> = convert(*pose);
+            link.collision.iter().map(move |p| p.lowest_point(&pose).z as f32)
+        })
         .fold(f32::INFINITY, f32::min);
     if lowest.is_nan() {
         return Err(MetricError::Invalid { what: "link poses", index: 0 });
@@ -52,37 +55,12 @@ pub fn table_penetration(
     Ok((table_height - lowest).max(0.0))
 }
 
-/// The lowest world z of a primitive placed by its link's pose.
-fn lowest_z(primitive: &Primitive, link_pose: &Isometry3<f32>) -> f32 {
-    let place = |p: &Point3<f64>| link_pose * convert::<_, Point3<f32>>(*p);
-    match primitive {
-        Primitive::Sphere { center, radius } => place(center).z - *radius as f32,
-        Primitive::Capsule { a, b, radius } => place(a).z.min(place(b).z) - *radius as f32,
-        Primitive::Cuboid { pose, half_extents } => {
-            let world = link_pose * convert::<_, Isometry3<f32>>(*pose);
-            let half: Vector3<f32> = convert(*half_extents);
-            // The corner lowest in z: each box axis contributes |its z component| · half.
-            let down: f32 = (0..3).map(|i| (world.rotation * Vector3::ith(i, 1.0)).z.abs() * half[i]).sum();
-            world.translation.z - down
-        }
-        Primitive::Cylinder { pose, radius, half_length } => {
-            let world = link_pose * convert::<_, Isometry3<f32>>(*pose);
-            let axis_z = (world.rotation * Vector3::z()).z;
-            // Lowest point on the lower rim: down the axis by |a_z|·h, then across the disc,
-            // whose lowest direction drops by r·sqrt(1 − a_z²).
-            let across = (1.0 - axis_z * axis_z).max(0.0).sqrt();
-            world.translation.z - axis_z.abs() * *half_length as f32 - across * *radius as f32
-        }
-        Primitive::ConvexHull { points } => points.iter().map(|p| place(p).z).fold(f32::INFINITY, f32::min),
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    use nalgebra::{Matrix3, UnitQuaternion};
+    use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
     use super::*;
-    use crate::hand::{Kinematics, Link};
+    use crate::hand::{Kinematics, Link, Primitive};
 
     fn one_link(collision: Vec<Primitive>) -> HandModel {
         let link = Link {

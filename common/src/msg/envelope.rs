@@ -104,6 +104,12 @@ impl Envelope {
         self
     }
 
+    /// The metadata so far (schema, version and fields), for a safetensors file written by
+    /// another serialiser that carries this message's envelope (the weights).
+    pub(crate) fn into_metadata(self) -> std::collections::HashMap<String, String> {
+        self.meta.into_iter().collect()
+    }
+
     /// The safetensors bytes. Fails only if an array's data does not fill its shape.
     pub fn encode(self) -> Result<Vec<u8>, MsgError> {
         let bytes: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> =

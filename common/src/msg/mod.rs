@@ -7,7 +7,6 @@
 //! | `weights.rs` | [`WeightsMsg`]: a policy version's weights |
 //! | `rollout.rs` | [`RolloutChunk`]: T steps × N environments from one actor |
 //! | `metrics.rs` | [`Metrics`]: the learner's live figures, as JSON |
-//! | `goals.rs` | [`GoalsMsg`]: grasp goals for one object |
 //!
 //! Binary messages are safetensors files (readable with Python's `safetensors` and numpy);
 //! their metadata carries `schema` (e.g. `unidex.rollout`) and `schema_version`. Metrics are
@@ -16,7 +15,6 @@
 
 mod envelope;
 mod error;
-mod goals;
 mod keys;
 mod metrics;
 mod rollout;
@@ -24,12 +22,11 @@ mod weights;
 
 pub use envelope::{Array, Dtype, Envelope, Opened};
 pub use error::MsgError;
-pub use goals::GoalsMsg;
 pub use keys::Keys;
 pub use metrics::{Losses, Metrics};
-pub use rollout::{EpisodeSummary, RolloutChunk};
+pub use rollout::RolloutChunk;
 pub use weights::WeightsMsg;
 
 /// The schema version of every message this build writes and the only one it reads. Bump it
 /// whenever a field changes meaning, shape or name.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;

@@ -1,22 +1,19 @@
 //! [`RolloutChunk`]: what an actor publishes every `steps` control steps.
 
-use serde::{Deserialize, Serialize};
-
 use super::MsgError;
 use super::envelope::{Array, Envelope};
-use crate::env::RewardTerms;
+use crate::env::{EpisodeStats, RewardTerms};
 
 const SCHEMA: &str = "unidex.rollout";
 
 /// T control steps of N environments from one actor, acting with one policy version.
 ///
-/// Observations travel without their point cloud: the cloud is constant per object (object
-/// frame), so each distinct cloud is sent once (`clouds`) and every observation names its
-/// own (`cloud_index`). `obs` is the state part of the observation (the layout's fields
-/// before `PointCloud`).
+/// Each observation is the environment's vector (`unidex_common::env::ObsLayout`) and its
+/// object's cloud, which is constant per object (object frame): each distinct cloud is sent
+/// once (`clouds`) and every observation names its own (`cloud_index`).
 ///
 /// Arrays, row-major (t, env, …): `obs` T×N×D, `actions` T×N×A, `log_probs`, `values`,
-/// `rewards`, `dones`, `truncated`, `bootstrap`, `cloud_index` T×N, `reward_terms` T×N×4
+/// `rewards`, `truncated`, `bootstrap`, `cloud_index` T×N, `reward_terms` T×N×R
 /// (in [`RewardTerms::NAMES`] order), `clouds` K×P×3, `env_ids` N.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RolloutChunk {
@@ -28,7 +25,7 @@ pub struct RolloutChunk {
     pub steps: usize,
     /// N.
     pub envs: usize,
-    /// D: the state observation's length.
+    /// D: the observation vector's length.
     pub obs_dim: usize,
     /// A: the action's length.
     pub action_dim: usize,
@@ -36,7 +33,7 @@ pub struct RolloutChunk {
     pub cloud_points: usize,
     /// The actor's ids of its N environments.
     pub env_ids: Vec<u32>,
-    /// State observations, T×N×D, before each action.
+    /// Observations, T×N×D, before each action.
     pub obs: Vec<f32>,
     /// Distinct object clouds, K×P×3 (object frame, metres).
     pub clouds: Vec<f32>,
@@ -50,36 +47,20 @@ pub struct RolloutChunk {
     pub values: Vec<f32>,
     /// Rewards, T×N.
     pub rewards: Vec<f32>,
-    /// Reward terms, T×N×4.
+    /// Reward terms, T×N×R (R = [`RewardTerms::NAMES`]' length).
     pub reward_terms: Vec<f32>,
-    /// 1 where the episode ended after the step (either way), T×N.
-    pub dones: Vec<u8>,
-    /// 1 where it ended at the time limit rather than in a terminal state, T×N.
+    /// 1 where the episode ended after the step, T×N. The task has no terminal state: every
+    /// episode ends by truncation (its time limit, or a physics failure).
     pub truncated: Vec<u8>,
     /// Critic value of the true next observation (the final one where the episode ended),
     /// T×N: what a truncated step bootstraps from.
     pub bootstrap: Vec<f32>,
     /// The episodes that ended inside the chunk.
-    pub episodes: Vec<EpisodeSummary>,
+    pub episodes: Vec<EpisodeStats>,
     /// Episodes of the actor's evaluation environments that ended inside the chunk: played
     /// with the policy's mean action, not part of the samples above. Added within schema
     /// version 1: a chunk without them decodes with none.
-    pub eval_episodes: Vec<EpisodeSummary>,
-}
-
-/// One finished episode, for the learner's success rate and returns.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeSummary {
-    /// Sum of rewards.
-    pub episode_return: f32,
-    /// Sums of the reward terms, in [`RewardTerms::NAMES`] order.
-    pub terms: [f32; 4],
-    /// Steps taken.
-    pub length: u32,
-    /// Whether the object ended at its target.
-    pub success: bool,
-    /// Final object–target distance (m).
-    pub final_distance: f32,
+    pub eval_episodes: Vec<EpisodeStats>,
 }
 
 impl RolloutChunk {
@@ -89,7 +70,7 @@ impl RolloutChunk {
         let f32s = |shape: Vec<usize>, data: &[f32]| Array::F32 { shape, data: data.to_vec() };
         let u8s = |data: &[u8]| Array::U8 { shape: vec![t, n], data: data.to_vec() };
         let k = self.clouds.len() / (3 * self.cloud_points.max(1));
-        let json = |name: &str, episodes: &[EpisodeSummary]| {
+        let json = |name: &str, episodes: &[EpisodeStats]| {
             serde_json::to_string(episodes)
                 .map_err(|e| MsgError::Field { schema: SCHEMA, field: format!("{name} ({e})") })
         };
@@ -115,7 +96,6 @@ impl RolloutChunk {
             .array("values", f32s(vec![t, n], &self.values))
             .array("rewards", f32s(vec![t, n], &self.rewards))
             .array("reward_terms", f32s(vec![t, n, RewardTerms::NAMES.len()], &self.reward_terms))
-            .array("dones", u8s(&self.dones))
             .array("truncated", u8s(&self.truncated))
             .array("bootstrap", f32s(vec![t, n], &self.bootstrap))
             .encode()
@@ -158,7 +138,6 @@ impl RolloutChunk {
             values: m.f32s("values", &[t, n])?,
             rewards: m.f32s("rewards", &[t, n])?,
             reward_terms: m.f32s("reward_terms", &[t, n, RewardTerms::NAMES.len()])?,
-            dones: flags("dones")?,
             truncated: flags("truncated")?,
             bootstrap: m.f32s("bootstrap", &[t, n])?,
             episodes: m.json("episodes")?,
@@ -207,23 +186,26 @@ pub(crate) mod tests {
             log_probs: seq(t * n),
             values: seq(t * n),
             rewards: seq(t * n),
-            reward_terms: seq(t * n * 4),
-            dones: vec![0, 0, 1, 0, 0, 0],
+            reward_terms: seq(t * n * RewardTerms::NAMES.len()),
             truncated: vec![0, 0, 1, 0, 0, 0],
             bootstrap: seq(t * n),
-            episodes: vec![EpisodeSummary {
+            episodes: vec![EpisodeStats {
                 episode_return: 12.5,
-                terms: [1.0, 2.0, 3.0, 4.0],
+                terms: RewardTerms { goal: 1.0, reach: 2.0, lift: 3.0, moving: 4.0 },
                 length: 200,
                 success: true,
                 final_distance: 0.01,
+                start_clearance: 0.1,
+                ..EpisodeStats::default()
             }],
-            eval_episodes: vec![EpisodeSummary {
+            eval_episodes: vec![EpisodeStats {
                 episode_return: -3.0,
-                terms: [0.5, 0.0, 0.0, -1.0],
+                terms: RewardTerms { goal: 0.5, reach: 0.0, lift: 0.0, moving: -1.0 },
                 length: 200,
                 success: false,
                 final_distance: 0.3,
+                sim_failure: true,
+                ..EpisodeStats::default()
             }],
         }
     }
@@ -241,8 +223,8 @@ pub(crate) mod tests {
         let e = RolloutChunk::decode(&c.encode().unwrap()).unwrap_err();
         assert!(e.to_string().contains("\"rewards\""), "{e}");
         let mut c = chunk();
-        c.dones[1] = 2;
-        assert!(RolloutChunk::decode(&c.encode().unwrap()).unwrap_err().to_string().contains("dones"));
+        c.truncated[1] = 2;
+        assert!(RolloutChunk::decode(&c.encode().unwrap()).unwrap_err().to_string().contains("truncated"));
         let mut c = chunk();
         c.cloud_index[0] = 9;
         assert!(RolloutChunk::decode(&c.encode().unwrap()).unwrap_err().to_string().contains("cloud_index"));

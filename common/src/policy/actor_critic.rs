@@ -26,9 +26,9 @@ use gemm::Parallelism;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::layout::{Blob, ParamLayout, Reader, layout_blobs, normal, orthogonal, serialize};
 use super::mlp::{Mlp, MlpCache};
 use super::normalizer::Normalizer;
-use super::params::{Blob, ParamLayout, Reader, layout_blobs, normal, orthogonal, serialize};
 use super::{PolicyError, PpoConfig};
 
 /// The `format` metadata of weights files.
@@ -345,12 +345,19 @@ impl ActorCritic {
 
     /// The weights and observation statistics as safetensors bytes (names in the module docs).
     pub fn to_safetensors(&self) -> Result<Vec<u8>, PolicyError> {
+        self.to_safetensors_with(HashMap::new())
+    }
+
+    /// [`Self::to_safetensors`] with `extra` in the file's metadata beside the network's own
+    /// (a weights message's envelope), serialised once.
+    pub fn to_safetensors_with(&self, extra: HashMap<String, String>) -> Result<Vec<u8>, PolicyError> {
         let mut blobs = layout_blobs(&self.layout, &self.params, "");
         let (mean, var) = self.normalizer.stats();
         blobs.push(Blob::f64("obs_norm.mean".into(), vec![mean.len()], mean));
         blobs.push(Blob::f64("obs_norm.var".into(), vec![var.len()], var));
         blobs.push(Blob::f64("obs_norm.count".into(), vec![1], &[self.normalizer.count()]));
-        let meta = HashMap::from([
+        let mut meta = extra;
+        meta.extend([
             ("format".to_owned(), WEIGHTS_FORMAT.to_owned()),
             ("state_dim".to_owned(), self.dims.state.to_string()),
             ("action_dim".to_owned(), self.dims.action.to_string()),

@@ -7,7 +7,7 @@ use gemm::Parallelism;
 use super::kernels::{
     col_sums, elu_backward, elu_forward, fill_rows, grad_input, grad_weight, linear_forward,
 };
-use super::params::ParamLayout;
+use super::layout::ParamLayout;
 
 /// Layer `l`'s place in the block: weight `[out, in]` at `w`, bias `[out]` at `b`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -3,8 +3,12 @@
 //! Numbers are f32 written in their shortest round-trip form, so a state read back is the
 //! state written, bit for bit: re-simulation compares them exactly.
 
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
+
+use crate::env::{EpisodeStats, RewardTerms};
+use crate::sim::SimState;
 
 /// What the `unidex.recording` metadata record says about a file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -56,39 +60,38 @@ pub struct Pose {
     pub rotation: [f32; 4],
 }
 
-/// A world's full state (the simulator's `SimState`), world frame.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-pub struct StateRecord {
-    /// The hand root's pose.
-    pub root: Pose,
-    /// The root's linear velocity (m/s).
-    pub root_linvel: [f32; 3],
-    /// The root's angular velocity (rad/s).
-    pub root_angvel: [f32; 3],
-    /// Joint values (rad), model order.
-    pub joints: Vec<f32>,
-    /// Joint velocities (rad/s).
-    pub joint_vel: Vec<f32>,
-    /// The object's pose.
-    pub object: Pose,
-    /// The object's linear velocity (m/s).
-    pub object_linvel: [f32; 3],
-    /// The object's angular velocity (rad/s).
-    pub object_angvel: [f32; 3],
+impl From<&Isometry3<f32>> for Pose {
+    fn from(iso: &Isometry3<f32>) -> Self {
+        let q = iso.rotation.quaternion();
+        Self { translation: iso.translation.vector.into(), rotation: [q.w, q.i, q.j, q.k] }
+    }
 }
 
-/// The four reward terms (§B.2.1).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
-pub struct Terms {
-    /// r_goal.
-    pub goal: f32,
-    /// r_reach.
-    pub reach: f32,
-    /// r_lift.
-    pub lift: f32,
-    /// r_move.
-    #[serde(rename = "move")]
-    pub moving: f32,
+impl From<&Pose> for Isometry3<f32> {
+    /// The rotation as written, unnormalised: a pose read back is the pose written, bit for bit.
+    fn from(p: &Pose) -> Self {
+        let [w, x, y, z] = p.rotation;
+        Isometry3::from_parts(
+            Translation3::from(p.translation),
+            UnitQuaternion::new_unchecked(Quaternion::new(w, x, y, z)),
+        )
+    }
+}
+
+/// `#[serde(with = "as_pose")]`: an isometry written as a [`Pose`].
+pub(crate) mod as_pose {
+    use nalgebra::Isometry3;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::Pose;
+
+    pub(crate) fn serialize<S: Serializer>(iso: &Isometry3<f32>, s: S) -> Result<S::Ok, S::Error> {
+        Pose::from(iso).serialize(s)
+    }
+
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Isometry3<f32>, D::Error> {
+        Ok(Isometry3::from(&Pose::deserialize(d)?))
+    }
 }
 
 /// Where an episode begins: enough to re-run it from scratch.
@@ -116,7 +119,7 @@ pub struct EpisodeStart {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_limit: Option<f32>,
     /// The state after the reset (object settled, hand above it).
-    pub state: StateRecord,
+    pub state: SimState,
 }
 
 /// One control step of one environment.
@@ -133,9 +136,9 @@ pub struct StepRecord {
     /// The reward.
     pub reward: f32,
     /// Its terms.
-    pub terms: Terms,
+    pub terms: RewardTerms,
     /// The state after the step.
-    pub state: StateRecord,
+    pub state: SimState,
 }
 
 /// How an episode ended.
@@ -145,16 +148,7 @@ pub struct EpisodeEnd {
     pub env: u32,
     /// Its episode.
     pub episode: u64,
-    /// Sum of rewards.
-    pub episode_return: f32,
-    /// Sum of each term.
-    pub terms: Terms,
-    /// Steps taken.
-    pub length: u32,
-    /// The object ended within the success distance of its target.
-    pub success: bool,
-    /// Final object–target distance (m).
-    pub final_distance: f32,
-    /// Cut short by a physics failure.
-    pub sim_failure: bool,
+    /// Its return, terms, length and outcome.
+    #[serde(flatten)]
+    pub stats: EpisodeStats,
 }

@@ -20,7 +20,8 @@ mod topics;
 mod writer;
 
 pub use error::RecordError;
-pub use messages::{EnvSetup, EpisodeEnd, EpisodeStart, Pose, RecordingInfo, StateRecord, StepRecord, Terms};
+pub(crate) use messages::as_pose;
+pub use messages::{EnvSetup, EpisodeEnd, EpisodeStart, Pose, RecordingInfo, StepRecord};
 pub use reader::{ChannelInfo, RecordedMessage, Recording};
 pub use topics::Topic;
 pub use writer::Recorder;

@@ -244,7 +244,7 @@ fn ms_per_update(cfg: PpoConfig, samples: usize, args: &BenchArgs) -> anyhow::Re
     let mut ppo = Ppo::new(cfg, dims, 0);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut randn = |n: usize| -> Vec<f32> {
-        (0..n).map(|_| unidex_common::policy::params::normal(&mut rng) as f32).collect()
+        (0..n).map(|_| unidex_common::policy::layout::normal(&mut rng) as f32).collect()
     };
     let batch = PpoBatch {
         states: randn(samples * dims.state),

@@ -11,12 +11,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_actor::act::{self, FeatureCache};
-use unidex_actor::env::{EnvParams, EpisodeStats, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
+use unidex_actor::env::{EnvParams, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
 use unidex_actor::record::{EnvRecorder, env_setup};
-use unidex_common::env::RewardTerms;
+use unidex_common::env::EpisodeStats;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
-use unidex_common::policy::params::normal;
-use unidex_common::policy::{ActorCritic, PolicyDims, PpoConfig};
+use unidex_common::policy::layout::normal;
+use unidex_common::policy::{ActorCritic, PpoConfig};
 use unidex_learner::checkpoint::Checkpoint;
 
 /// `unidex env ...`
@@ -119,6 +119,32 @@ pub struct EnvArgs {
 }
 
 impl EnvArgs {
+    /// The command-line arguments that select these objects and parameters again, for a
+    /// command a user is told to run next (the threads and seed are left to that command).
+    pub(crate) fn selection_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        let mut put = |flag: &str, value: String| args.extend([flag.to_owned(), value]);
+        if let Some(m) = &self.manifest {
+            put("--manifest", m.display().to_string());
+        }
+        if let Some(s) = self.split {
+            put("--split", s.to_string());
+        }
+        if !self.category.is_empty() {
+            put("--category", self.category.join(","));
+        }
+        if !self.scale.is_empty() {
+            put("--scale", self.scale.iter().map(f32::to_string).collect::<Vec<_>>().join(","));
+        }
+        if let Some(n) = self.max_objects {
+            put("--max-objects", n.to_string());
+        }
+        if let Some(p) = &self.params {
+            put("--params", p.display().to_string());
+        }
+        args
+    }
+
     /// The manifest given, if any (`None`: the bundled set).
     pub(crate) fn manifest(&self) -> Option<&std::path::Path> {
         self.manifest.as_deref()
@@ -140,15 +166,9 @@ impl EnvArgs {
             entries.truncate(n);
         }
         anyhow::ensure!(!entries.is_empty(), "no object matches the selection (split, --category, --scale)");
-        let bar = progress(entries.len() as u64, "preparing objects");
-        let pool = ObjectPool::prepare(
-            &entries,
-            &ObjectParams::default(),
-            &DecompositionCache::user_default(),
-            &|| bar.inc(1),
-        )?;
-        bar.finish_and_clear();
-        tracing::info!(objects = pool.len(), "objects ready");
+        // Each object is prepared when an environment first draws it.
+        let pool = ObjectPool::lazy(&entries, &ObjectParams::default(), &DecompositionCache::user_default())?;
+        tracing::info!(objects = pool.len(), "objects selected");
         Ok(pool)
     }
 }
@@ -239,7 +259,7 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         None => None,
     };
     if let Some(t) = &teacher {
-        params.obs = super::roles::obs_config(&t.config);
+        params.obs = t.config.net.observation(&params.obs);
     }
     let (hand, pool) = setup(envs, objects, &params)?;
     let mut env = VecEnv::new(envs, Arc::clone(&hand), Arc::clone(&pool), params.clone())?;
@@ -297,11 +317,6 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
     }
     let n = done.len().max(1) as f32;
     let mean = |f: &dyn Fn(&EpisodeStats) -> f32| done.iter().map(f).sum::<f32>() / n;
-    let terms: serde_json::Map<String, serde_json::Value> = RewardTerms::NAMES
-        .iter()
-        .enumerate()
-        .map(|(k, name)| ((*name).to_owned(), json!(mean(&|e| e.terms.values()[k]))))
-        .collect();
     let counters = env.counters();
     let summary = json!({
         "policy": format!("{policy:?}").to_lowercase(),
@@ -314,7 +329,7 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         "success_rate": mean(&|e| f32::from(u8::from(e.success))),
         "mean_return": mean(&|e| e.episode_return),
         "mean_final_distance": mean(&|e| e.final_distance),
-        "reward_terms": terms,
+        "reward_terms": EpisodeStats::mean_terms(&done),
         "sim_failures": counters.sim_failures,
         "non_finite_actions": counters.non_finite_actions,
         "clamped_actions": counters.clamped_actions,
@@ -350,7 +365,7 @@ impl Teacher {
 
     /// The networks with the weights, for environments of `hand`.
     fn acting(self, hand: &HandSetup) -> anyhow::Result<TeacherActing> {
-        let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
+        let dims = hand.policy_dims();
         let mut policy = ActorCritic::new(&self.config, dims, 0);
         policy.load_safetensors(&self.weights).context("the checkpoint's weights")?;
         Ok(TeacherActing { policy, features: FeatureCache::default() })

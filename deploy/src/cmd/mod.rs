@@ -8,6 +8,7 @@ pub mod objects;
 pub mod plot;
 pub mod record;
 pub mod roles;
+pub mod run_dir;
 pub mod synth;
 
 /// The parameters in the JSON file `path` (any subset of the fields; the rest default), or the

@@ -14,6 +14,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use unidex_common::atomic_file::write_atomically;
+use unidex_common::env::RewardTerms;
 use unidex_common::msg::Metrics;
 
 /// The PNG's size in pixels: wide enough for two hours of updates to stay legible, tall enough
@@ -27,8 +28,6 @@ static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 /// The family name plotters' text styles ask for; the bundled font is registered under it.
 const FAMILY: &str = "sans-serif";
 
-/// The reward terms in the order the environment documents them; any others follow by name.
-const TERM_ORDER: [&str; 4] = ["goal", "reach", "lift", "move"];
 /// Matplotlib's tab10: distinct, and familiar to anyone reading learning curves.
 const COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -102,7 +101,7 @@ struct Curves {
     eval_success: Vec<(f64, f64)>,
     /// Only the updates in which episodes ended.
     episode_return: Vec<(f64, f64)>,
-    /// By term name, in [`TERM_ORDER`] then by name.
+    /// By term name, in [`RewardTerms::NAMES`] order, then any others by name.
     terms: Vec<(String, Vec<(f64, f64)>)>,
     entropy: Vec<(f64, f64)>,
 }
@@ -129,7 +128,7 @@ impl Curves {
         };
         let mut names: Vec<&String> = records.iter().flat_map(|m| m.reward_terms.keys()).collect();
         names.sort_by_key(|n| {
-            (TERM_ORDER.iter().position(|t| t == n).unwrap_or(TERM_ORDER.len()), n.as_str())
+            (RewardTerms::NAMES.iter().position(|t| t == n).unwrap_or(RewardTerms::NAMES.len()), n.as_str())
         });
         names.dedup();
         let terms = names

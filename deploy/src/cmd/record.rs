@@ -11,8 +11,9 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, anyhow};
 use serde_json::json;
 use unidex_actor::record::resimulate;
+use unidex_common::env::{EpisodeStats, RewardTerms};
 use unidex_common::msg::{Keys, Metrics, RolloutChunk, WeightsMsg};
-use unidex_common::record::{EpisodeEnd, Recorder, Recording, RecordingInfo, StepRecord, Topic};
+use unidex_common::record::{EpisodeEnd, Pose, Recorder, Recording, RecordingInfo, StepRecord, Topic};
 use zenoh::Wait;
 
 use super::roles::{NetArgs, stop_on_signal};
@@ -124,30 +125,18 @@ fn replay_inner(
         }
     }
     // Episodes: those the file records step by step, else those the run's chunks summarise.
-    let episodes: Vec<(f32, bool, [f32; 4])> = if ends.is_empty() {
-        chunk_episodes.iter().map(|e| (e.episode_return, e.success, e.terms)).collect()
-    } else {
-        ends.iter()
-            .map(|e| {
-                (e.episode_return, e.success, [e.terms.goal, e.terms.reach, e.terms.lift, e.terms.moving])
-            })
-            .collect()
-    };
+    let episodes: Vec<EpisodeStats> =
+        if ends.is_empty() { chunk_episodes } else { ends.iter().map(|e| e.stats).collect() };
     let n = episodes.len().max(1) as f32;
-    let terms: serde_json::Map<String, serde_json::Value> = unidex_common::env::RewardTerms::NAMES
-        .iter()
-        .enumerate()
-        .map(|(k, name)| ((*name).to_owned(), json!(episodes.iter().map(|e| e.2[k]).sum::<f32>() / n)))
-        .collect();
     let mut summary = json!({
         "file": file.display().to_string(),
         "recording_version": rec.info().recording_version,
         "source": rec.info().source,
         "messages": per_topic,
         "episodes": episodes.len(),
-        "success_rate": (!episodes.is_empty()).then(|| episodes.iter().filter(|e| e.1).count() as f32 / n),
-        "mean_return": (!episodes.is_empty()).then(|| episodes.iter().map(|e| e.0).sum::<f32>() / n),
-        "reward_terms": terms,
+        "success_rate": (!episodes.is_empty()).then(|| episodes.iter().filter(|e| e.success).count() as f32 / n),
+        "mean_return": (!episodes.is_empty()).then(|| episodes.iter().map(|e| e.episode_return).sum::<f32>() / n),
+        "reward_terms": EpisodeStats::mean_terms(&episodes),
         "weights_versions": weights,
         "last_metrics": last_metrics,
     });
@@ -212,10 +201,11 @@ fn export_csv(rec: &Recording, dir: &Path, only: Option<usize>) -> anyhow::Resul
         let mut w = std::io::BufWriter::new(
             std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?,
         );
-        let joints = (0..s.state.joints.len()).map(|j| format!(",q{j}")).collect::<String>();
+        let terms: String = RewardTerms::NAMES.iter().map(|name| format!(",r_{name}")).collect();
+        let joints: String = (0..s.state.joints.len()).map(|j| format!(",q{j}")).collect();
         writeln!(
             w,
-            "step,reward,r_goal,r_reach,r_lift,r_move,root_x,root_y,root_z,root_qw,root_qx,root_qy,root_qz,object_x,object_y,object_z,object_qw,object_qx,object_qy,object_qz{joints}"
+            "step,reward{terms},root_x,root_y,root_z,root_qw,root_qx,root_qy,root_qz,object_x,object_y,object_z,object_qw,object_qx,object_qy,object_qz{joints}"
         )?;
         files.push(path.display().to_string());
         writers.insert((s.env, s.episode), w);
@@ -227,14 +217,14 @@ fn export_csv(rec: &Recording, dir: &Path, only: Option<usize>) -> anyhow::Resul
         }
         let step: StepRecord = rec.decode(&m)?;
         let Some(w) = writers.get_mut(&(step.env, step.episode)) else { continue };
-        let t = &step.terms;
         let s = &step.state;
-        let nums = [step.reward, t.goal, t.reach, t.lift, t.moving]
-            .into_iter()
-            .chain(s.root.translation)
-            .chain(s.root.rotation)
-            .chain(s.object.translation)
-            .chain(s.object.rotation)
+        let (root, object) = (Pose::from(&s.root), Pose::from(&s.object));
+        let nums = std::iter::once(step.reward)
+            .chain(step.terms.values())
+            .chain(root.translation)
+            .chain(root.rotation)
+            .chain(object.translation)
+            .chain(object.rotation)
             .chain(s.joints.iter().copied());
         let row: String = nums.map(|x| format!(",{x}")).collect();
         writeln!(w, "{}{row}", step.step)?;

@@ -14,13 +14,15 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use unidex_actor::env::{HandSetup, ObjectPool};
 use unidex_actor::worker::{self, RecordTo, WorkerConfig};
+use unidex_common::config::overlay;
 use unidex_common::env::ObsConfig;
 use unidex_common::msg::{Keys, Metrics};
-use unidex_common::policy::{PolicyDims, PpoConfig};
+use unidex_common::policy::PpoConfig;
 use unidex_learner::trainer::{self, Trainer, TrainerConfig};
 use zenoh::Wait;
 
 use super::env::EnvArgs;
+use super::run_dir::{self, RunLog};
 
 /// How this process reaches the others.
 #[derive(Args, Clone, Debug, Default)]
@@ -68,6 +70,19 @@ impl NetArgs {
     }
 }
 
+/// The environments of each actor, for `actor` and `train` alike.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct ActorEnvs {
+    /// Environments per actor, stepped in parallel.
+    #[arg(long, default_value_t = 64)]
+    envs: usize,
+    /// Evaluation environments per actor, stepped with the policy's mean action beside the
+    /// training ones: their episodes give the metrics' `eval_success_rate` (the figure a
+    /// trained teacher is judged by) and are never trained on.
+    #[arg(long, default_value_t = 0)]
+    eval_envs: usize,
+}
+
 /// The learner's settings shared by `learner` and `train`.
 #[derive(Args, Clone, Debug)]
 pub struct LearnerArgs {
@@ -75,13 +90,10 @@ pub struct LearnerArgs {
     #[arg(long, default_value = "cpu")]
     preset: String,
     /// A JSON file of hyper-parameters (any subset of the preset's fields, e.g.
-    /// `{"init_noise_std": 0.4}`) that override the preset's; a `net` object replaces the
-    /// preset's whole network block.
+    /// `{"init_noise_std": 0.4}` or `{"net": {"cloud_points": 512}}`) laid over the preset's:
+    /// objects merge field by field, as synthesis's `--params` do.
     #[arg(long)]
     ppo: Option<PathBuf>,
-    /// Samples (steps × environments, over all actors) per update [default: the preset's].
-    #[arg(long)]
-    samples_per_update: Option<usize>,
     /// Drop chunks acted by weights more than this many versions old.
     #[arg(long, default_value_t = 4)]
     max_staleness: u64,
@@ -110,27 +122,19 @@ impl LearnerArgs {
     fn ppo_config(&self) -> anyhow::Result<PpoConfig> {
         let preset = PpoConfig::preset(&self.preset)?;
         let Some(path) = &self.ppo else { return Ok(preset) };
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let overrides: serde_json::Map<String, serde_json::Value> =
-            serde_json::from_str(&text).with_context(|| format!("{}: not a JSON object", path.display()))?;
-        let serde_json::Value::Object(mut merged) = serde_json::to_value(&preset)? else {
-            unreachable!("a config serialises to an object")
-        };
-        merged.extend(overrides);
-        serde_json::from_value(serde_json::Value::Object(merged))
+        let overrides: serde_json::Value = super::params_file(Some(path), "JSON")?;
+        overlay(&preset, &overrides)
             .with_context(|| format!("{}: not valid PPO hyper-parameters", path.display()))
     }
 
     fn trainer(&self, run: &str) -> anyhow::Result<Trainer> {
         let ppo = self.ppo_config()?;
-        let obs = obs_config(&ppo);
+        // A learner alone knows no task: it reads the default observation with its networks' cloud.
+        let obs = ppo.net.observation(&ObsConfig::default());
         let hand = HandSetup::shadow_hand(&obs)?;
-        let dims = PolicyDims { state: hand.layout.state_len(), action: hand.action_len() };
-        let samples_per_update = self.samples_per_update.unwrap_or(ppo.samples_per_update);
         let cfg = TrainerConfig {
             ppo,
-            dims,
-            samples_per_update,
+            dims: hand.policy_dims(),
             max_staleness: self.max_staleness,
             checkpoint_dir: self.checkpoint_dir.clone(),
             checkpoint_every: self.checkpoint_every,
@@ -140,15 +144,6 @@ impl LearnerArgs {
             seed: self.net_seed,
         };
         Trainer::new(run, cfg)
-    }
-}
-
-/// The observation the preset's networks read.
-pub(crate) fn obs_config(ppo: &PpoConfig) -> ObsConfig {
-    ObsConfig {
-        point_cloud: ppo.net.cloud_points > 0,
-        cloud_points: ppo.net.cloud_points,
-        ..ObsConfig::default()
     }
 }
 
@@ -188,11 +183,11 @@ pub fn learner(run: &str, net: &NetArgs, args: &LearnerArgs) -> anyhow::Result<(
     Ok(())
 }
 
-/// `unidex actor`, with `[training, evaluation]` environments.
+/// `unidex actor`.
 pub fn actor(
     run: &str,
     id: Option<String>,
-    [envs, eval_envs]: [usize; 2],
+    ActorEnvs { envs, eval_envs }: ActorEnvs,
     max_chunks: Option<u64>,
     record: Option<PathBuf>,
     net: &NetArgs,
@@ -216,22 +211,29 @@ pub fn actor(
     Ok(())
 }
 
-/// `unidex train`: learner and `actors` actors of `[training, evaluation]` environments each,
-/// in this process.
+/// `unidex train`: learner and `actors` actors in this process.
 pub fn train(
     run: &str,
     actors: usize,
-    [envs, eval_envs]: [usize; 2],
+    ActorEnvs { envs, eval_envs }: ActorEnvs,
     learner_args: &LearnerArgs,
     objects: &EnvArgs,
     json: bool,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(actors > 0 && envs > 0, "--actors and --envs must be at least 1");
     let keys = Keys::new(run)?;
+    let env = objects.env_params()?;
+    // The run directory: the checkpoint, metrics.jsonl and curve.png, always written.
+    let mut learner_args = learner_args.clone();
+    if learner_args.checkpoint_dir.is_none() {
+        anyhow::ensure!(!learner_args.resume, "--resume needs the --checkpoint-dir of the run to continue");
+        learner_args.checkpoint_dir = Some(run_dir::default_dir(run, &learner_args.preset, env.seed));
+    }
+    let dir = learner_args.checkpoint_dir.clone().expect("set just above");
+    let mut log = RunLog::create(&dir)?;
     let stop = stop_on_signal()?;
     let mut trainer = learner_args.trainer(run)?;
     let pool: Arc<ObjectPool> = Arc::new(objects.pool()?);
-    let env = objects.env_params()?;
     // One session for every role: samples published here reach this process's subscribers.
     let session = NetArgs { mode: "peer".into(), ..NetArgs::default() }.open()?;
     let metrics = session.declare_subscriber(keys.metrics()).wait().map_err(|e| anyhow!(e))?;
@@ -283,6 +285,7 @@ pub fn train(
             if json {
                 println!("{}", String::from_utf8_lossy(&m.encode()));
             }
+            log.push(m.clone());
             bar.set_position(m.updates);
             let rate = |r: Option<f64>| r.map_or("-".into(), |s| format!("{s:.2}"));
             bar.set_message(format!(
@@ -306,5 +309,8 @@ pub fn train(
         Ok(())
     })?;
     session.close().wait().map_err(|e| anyhow!(e))?;
+    let summary = log.finish(&objects.selection_args())?;
+    // Logs and this summary go to stderr; stdout is the metrics lines under --json.
+    eprintln!("{summary}");
     Ok(())
 }

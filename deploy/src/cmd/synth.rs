@@ -1,5 +1,5 @@
 //! `unidex synth`: grasp dataset synthesis (§A) into a directory of `.safetensors` files, one
-//! per object instance, with a `manifest.json` (format in `unidex_proposer::dataset`).
+//! per object instance, with a `manifest.json` (format in `unidex_proposer::synth::dataset`).
 //!
 //! Per object: settle → initialise N grasps → anneal → validate → write. Resumable: a rerun
 //! into the same directory skips the objects whose files are complete.
@@ -11,13 +11,15 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::{Value, json};
 use unidex_actor::env::ObjectPool;
+use unidex_common::metrics::{joint_std, rotation_std, translation_std};
 use unidex_common::objects::{DecompositionCache, Manifest, ManifestEntry, ObjectParams, Split, bundled_set};
-use unidex_proposer::EnergyTerms;
-use unidex_proposer::dataset::ObjectGrasps;
-use unidex_proposer::{
-    ObjectOutcome, ProposerError, SynthHand, SynthObserver, SynthParams, SynthProgress, Synthesizer,
+use unidex_proposer::ProposerError;
+use unidex_proposer::synth::dataset::ObjectGrasps;
+use unidex_proposer::synth::{
+    EnergyTerms, ObjectOutcome, SynthHand, SynthObserver, SynthParams, SynthProgress, Synthesizer,
     synthesize_into,
 };
 
@@ -261,6 +263,61 @@ fn summary(outcomes: &[ObjectOutcome], out: &Path, seconds: f64, threads: usize)
         "penetration_mean": penetration_mean,
         "q1": quantiles(&q1_all),
         "q1_valid": quantiles(&q1_valid),
+        "diversity_valid": diversity(outcomes),
+    })
+}
+
+/// How diverse each object's valid grasps are (§C.3.1: rotation std about the chordal L2 mean,
+/// translation std, joint std), the hand root taken into the object's frame, averaged over
+/// the objects with two valid grasps or more; null when there are none.
+fn diversity(outcomes: &[ObjectOutcome]) -> Value {
+    let mut sums = [0.0f64; 3];
+    let mut objects = 0usize;
+    for o in outcomes {
+        let valid: Vec<_> = o.grasps.grasps.iter().filter(|g| g.valid).collect();
+        if valid.len() < 2 {
+            continue;
+        }
+        let in_object: Vec<Isometry3<f64>> = valid
+            .iter()
+            .map(|g| {
+                let [x, y, z, qw, qx, qy, qz] = g.object_pose.map(f64::from);
+                let object = Isometry3::from_parts(
+                    Translation3::new(x, y, z),
+                    UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)),
+                );
+                let [w, i, j, k] = g.rotation.map(f64::from);
+                let root = Isometry3::from_parts(
+                    Translation3::from(g.translation.map(f64::from)),
+                    UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
+                );
+                object.inverse() * root
+            })
+            .collect();
+        let rotations: Vec<_> = in_object.iter().map(|p| p.rotation.to_rotation_matrix()).collect();
+        let translations: Vec<_> = in_object.iter().map(|p| p.translation.vector).collect();
+        let joints: Vec<Vec<f64>> =
+            valid.iter().map(|g| g.joints.iter().map(|&q| f64::from(q)).collect()).collect();
+        // A stored grasp is finite (the dataset reader refuses NaN), so these cannot fail.
+        let (Ok(r), Ok(t), Ok(j)) =
+            (rotation_std(&rotations), translation_std(&translations), joint_std(&joints))
+        else {
+            continue;
+        };
+        for (sum, v) in sums.iter_mut().zip([r, t, j]) {
+            *sum += v;
+        }
+        objects += 1;
+    }
+    if objects == 0 {
+        return Value::Null;
+    }
+    let n = objects as f64;
+    json!({
+        "objects": objects,
+        "rotation_std_rad": sums[0] / n,
+        "translation_std_m": sums[1] / n,
+        "joint_std_rad": sums[2] / n,
     })
 }
 
@@ -330,7 +387,54 @@ fn print_summary(s: &Value) {
 
 #[cfg(test)]
 mod tests {
+    use unidex_proposer::synth::GraspRecord;
+
     use super::*;
+
+    #[test]
+    fn diversity_is_measured_in_the_object_frame_over_valid_grasps() {
+        // The object turned 90° about z; two valid grasps a quarter turn apart about z and
+        // 2 cm apart in the object's frame, joints 0.1 and 0.3; an invalid one far away.
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        let object_pose = [0.0, 0.0, 0.05, s, 0.0, 0.0, s];
+        let grasp = |valid, translation, rotation, q| GraspRecord {
+            translation,
+            rotation,
+            joints: vec![q; 22],
+            object_pose,
+            valid,
+            q1: 0.1,
+            penetration: 0.0,
+            table_penetration: 0.0,
+            displacement: [0.0; 6],
+            energy: [0.0; EnergyTerms::NAMES.len()],
+        };
+        // World positions of object-frame (0.01, 0, 0.1) and (−0.01, 0, 0.1): the object's x is world y.
+        let grasps = vec![
+            grasp(true, [0.0, 0.01, 0.15], [s, 0.0, 0.0, s], 0.1),
+            grasp(true, [0.0, -0.01, 0.15], [0.0, 0.0, 0.0, 1.0], 0.3),
+            grasp(false, [1.0, 1.0, 1.0], [1.0, 0.0, 0.0, 0.0], 1.5),
+        ];
+        let object = ObjectGrasps {
+            object_id: "box-000-s0.08".into(),
+            category: "box".into(),
+            scale: 0.08,
+            seed: 0,
+            joint_names: Vec::new(),
+            config: String::new(),
+            grasps,
+        };
+        let d = diversity(&[ObjectOutcome { grasps: object, skipped: false }]);
+        let close = |key: &str, want: f64| {
+            let got = d[key].as_f64().unwrap();
+            assert!((got - want).abs() < 1e-5, "{key}: {got}, want {want}");
+        };
+        assert_eq!(d["objects"], 1);
+        close("rotation_std_rad", std::f64::consts::FRAC_PI_4);
+        close("translation_std_m", 0.01);
+        close("joint_std_rad", 0.1);
+        assert_eq!(diversity(&[]), Value::Null);
+    }
 
     #[test]
     fn quantiles_interpolate_and_skip_nan() {

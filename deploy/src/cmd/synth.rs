@@ -326,7 +326,7 @@ fn fraction(part: usize, whole: usize) -> Value {
 }
 
 /// Mean, minimum, quartiles, 10th and 90th percentiles and maximum of the finite `values`
-/// (Q1 is NaN where Qhull failed); null when there are none.
+/// (Q1 is NaN where its wrench hull could not be built); null when there are none.
 fn quantiles(values: &[f32]) -> Value {
     let mut v: Vec<f64> = values.iter().filter(|x| x.is_finite()).map(|&x| f64::from(x)).collect();
     if v.is_empty() {

@@ -201,8 +201,8 @@ impl Synthesizer {
     }
 
     /// Q1 of `grasp` (§C.3.1), measured in the object's frame against its surface cloud, its
-    /// penetration gates reading the `verdict`'s depths. NaN when Qhull fails on the wrenches
-    /// (one grasp's measurement, not the run, is lost).
+    /// penetration gates reading the `verdict`'s depths. NaN when the wrench hull cannot be
+    /// built (one grasp's measurement, not the run, is lost).
     fn quality(
         &self,
         object: &PreparedObject,

@@ -274,9 +274,10 @@ pub fn train(
             })
             .collect();
         loop {
-            // Until stopped and the last update's metrics are read.
+            // Until the learner has returned and a quiet wait found no more metrics: a stop
+            // (Ctrl-C) comes before the learner's last update, whose metrics the log keeps.
             let Ok(Some(sample)) = metrics.recv_timeout(Duration::from_millis(200)) else {
-                if stop.load(Ordering::Relaxed) {
+                if learner.is_finished() {
                     break;
                 }
                 continue;

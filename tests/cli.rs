@@ -170,6 +170,10 @@ fn env_rollout_and_bench_report_json() {
     for term in ["goal", "reach", "lift", "move"] {
         assert!(v["reward_terms"][term].is_number(), "{term} reported");
     }
+    // Impulse joints give a little under any load, and the scripted grasp squeezes.
+    let separation = v["max_joint_separation_m"].as_f64().unwrap();
+    assert!(separation > 0.0 && separation < 0.05, "{v}");
+    assert!(v["max_limit_excess_rad"].as_f64().unwrap() >= 0.0, "{v}");
     let v = run(&["env", "bench", "--envs", "1", "--steps", "30", "--json"]);
     assert!(v["env_steps_per_sec"].as_f64().unwrap() > 0.0);
     assert!(cache.path().join("decomposition").exists(), "decompositions are cached where UNIDEX_CACHE says");

@@ -324,6 +324,10 @@ impl GraspEnv {
             }
         };
         world.state(&mut self.state);
+        let joints = world.joint_violation();
+        let stats = &mut self.episode.stats;
+        stats.max_joint_separation = stats.max_joint_separation.max(joints.linear);
+        stats.max_limit_excess = stats.max_limit_excess.max(joints.limit_excess);
         self.episode.prev_action.copy_from_slice(&self.scratch.action);
         self.refresh_tips(false);
 

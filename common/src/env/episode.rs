@@ -29,6 +29,15 @@ pub struct EpisodeStats {
     /// recordings made before it was written: 0.
     #[serde(default)]
     pub start_clearance: f32,
+    /// Largest distance a hand joint's two anchor points came apart in the episode, after any
+    /// control step (m; 0 in reduced coordinates). Absent from recordings made before it was
+    /// written: 0.
+    #[serde(default)]
+    pub max_joint_separation: f32,
+    /// Largest excursion of a hand joint past its limit in the episode (rad or m). Absent from
+    /// recordings made before it was written: 0.
+    #[serde(default)]
+    pub max_limit_excess: f32,
 }
 
 impl EpisodeStats {

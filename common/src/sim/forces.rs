@@ -1,5 +1,5 @@
-//! Forces read back from the impulses rapier applied in the last physics step: contact
-//! forces here, actuator efforts by `hand.rs` with [`impulse_to_force`].
+//! Contacts read back from the last physics step: contact forces from the impulses rapier
+//! applied and which bodies touch; actuator efforts by `hand.rs` with [`impulse_to_force`].
 
 use crate::glam_bridge::vector_from_glam;
 use nalgebra::Vector3;
@@ -38,4 +38,29 @@ pub(crate) fn contact_force(world: &PhysicsWorld, body: RigidBodyHandle) -> Vect
         }
     }
     force
+}
+
+/// Which of `bodies` have a contact point with one of `body`'s colliders within `within` (m;
+/// penetration counts) after the last physics step: `out[i]` for `bodies[i]`.
+pub(crate) fn touching(
+    world: &PhysicsWorld,
+    body: RigidBodyHandle,
+    bodies: &[RigidBodyHandle],
+    within: f32,
+    out: &mut [bool],
+) {
+    out.fill(false);
+    let Some(rb) = world.bodies.get(body) else {
+        return;
+    };
+    for &collider in rb.colliders() {
+        for pair in world.narrow_phase.contact_pairs_with(collider) {
+            let other = if pair.collider1 == collider { pair.collider2 } else { pair.collider1 };
+            let Some(parent) = world.colliders.get(other).and_then(|c| c.parent()) else { continue };
+            let Some(i) = bodies.iter().position(|&b| b == parent) else { continue };
+            if !out[i] {
+                out[i] = pair.manifolds().iter().any(|m| m.points.iter().any(|p| p.dist <= within));
+            }
+        }
+    }
 }

@@ -51,13 +51,16 @@ enum JointHandle {
     Multibody(MultibodyJointHandle),
 }
 
-/// Off-axis joint error: how far the joints have come apart (zero for a multibody).
+/// Joint error: how far the joints have come apart (zero for a multibody) and past their
+/// limits.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct JointViolation {
     /// Largest distance between a joint's two anchor points (m).
     pub linear: f32,
     /// Largest rotation about axes other than a joint's own (rad).
     pub angular: f32,
+    /// Largest excursion of a joint's value past its range (rad or m; 0 within range).
+    pub limit_excess: f32,
 }
 
 /// The hand's bodies and joints in one world.
@@ -154,7 +157,7 @@ impl Hand {
                 .contacts_enabled(false)
                 .motor_model(dof, MotorModel::ForceBased)
                 .motor_position(dof, zero[j], params.finger_stiffness, joint.damping as f32)
-                .motor_max_force(dof, joint.effort as f32);
+                .motor_max_force(dof, joint.effort as f32 * params.finger_effort_scale);
             if joint.kind != JointKind::Continuous {
                 builder = builder.limits(dof, [joint.lower as f32, joint.upper as f32]);
             }

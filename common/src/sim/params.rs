@@ -98,6 +98,11 @@ pub struct SimParams {
     pub contact_frequency: f32,
     /// Damping ratio of the contacts' soft constraints. Default 10, rapier's.
     pub contact_damping_ratio: f32,
+    /// Penetration a contact is allowed before rapier pushes the bodies apart (m;
+    /// `normalized_allowed_linear_error` at length unit 1). Default 0.005, rapier's: below it
+    /// a contact only stops the bodies approaching, so a finger pressed less than this deep
+    /// presses with no force.
+    pub contact_allowed_error: f32,
     /// Let rapier keep a contact pair's points while the pair moved less than its recycle
     /// distance (`contact_recycling`). Default true, rapier's.
     pub contact_recycling: bool,
@@ -106,6 +111,11 @@ pub struct SimParams {
     /// Finger motor stiffness kp (N·m/rad); damping and force limits come from the hand model
     /// (URDF `damping` and `effort`). Default 1.0.
     pub finger_stiffness: f32,
+    /// Each finger motor's force limit as a multiple of the hand model's `effort`. Default 1.
+    /// Grasp validation raises it: a stiff position motor at its effort limit pushes with a
+    /// constant force, and unbalanced constant forces shove a free object out of the hand
+    /// (`BENCHMARKS.md`, "Grasp validation the reference's way").
+    pub finger_effort_scale: f32,
     /// Armature: rotor inertia reflected to each finger joint (kg·m²), added to the principal
     /// moments of the link the joint moves. Default 3e-4. The reference's MuJoCo ShadowHand
     /// puts 0.001 on every joint; without any, the light links (2–16 g) lag far behind a
@@ -163,9 +173,11 @@ impl Default for SimParams {
             table_friction: 0.5,
             contact_frequency: 30.0,
             contact_damping_ratio: 10.0,
+            contact_allowed_error: 0.005,
             contact_recycling: true,
             contact_prediction: 0.02,
             finger_stiffness: 1.0,
+            finger_effort_scale: 1.0,
             finger_armature: 3e-4,
             limit_margin: 0.2,
             joint_model: JointModel::Impulse,
@@ -214,12 +226,14 @@ impl SimParams {
             ("contact_frequency", self.contact_frequency),
             ("contact_damping_ratio", self.contact_damping_ratio),
             ("finger_stiffness", self.finger_stiffness),
+            ("finger_effort_scale", self.finger_effort_scale),
             ("root_stiffness", self.root_stiffness),
             ("root_force_limit", self.root_force_limit),
             ("root_angular_stiffness", self.root_angular_stiffness),
             ("root_torque_limit", self.root_torque_limit),
         ];
         let non_negative = [
+            ("contact_allowed_error", self.contact_allowed_error),
             ("gravity", self.gravity),
             ("hand_gravity_scale", self.hand_gravity_scale),
             ("finger_armature", self.finger_armature),
@@ -283,12 +297,13 @@ mod tests {
         assert_eq!((p.gravity_direction, p.table), ([0.0, 0.0, -1.0], true));
         assert_eq!(p.gravity_vector(), nalgebra::Vector3::new(0.0, 0.0, -9.81));
         assert_eq!((p.object_friction, p.hand_friction, p.table_friction), (2.0, 1.0, 0.5));
-        assert_eq!((p.contact_prediction, p.contact_recycling), (0.02, true));
+        assert_eq!((p.contact_prediction, p.contact_recycling, p.contact_allowed_error), (0.02, true, 0.005));
         assert_eq!(
             (p.contact_frequency, p.contact_damping_ratio, p.stabilization_iterations),
             (30.0, 10.0, 1)
         );
         assert_eq!((p.finger_stiffness, p.finger_armature, p.limit_margin), (1.0, 3e-4, 0.2));
+        assert_eq!(p.finger_effort_scale, 1.0);
         assert_eq!((p.joint_model, p.root_drive), (JointModel::Impulse, RootDrive::Weld));
         assert_eq!((p.root_translation_step, p.root_rotation_step), (0.01, 0.05));
         assert_eq!((p.root_stiffness, p.root_damping, p.root_force_limit), (2000.0, 60.0, 30.0));

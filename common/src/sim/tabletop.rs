@@ -77,6 +77,7 @@ impl Tabletop {
             friction_model: FrictionModel::Coulomb,
             normalized_prediction_distance: params.contact_prediction,
             contact_recycling: params.contact_recycling,
+            normalized_allowed_linear_error: params.contact_allowed_error,
             contact_softness: SpringCoefficients::new(params.contact_frequency, params.contact_damping_ratio),
             ..IntegrationParameters::default()
         };
@@ -320,9 +321,27 @@ impl Tabletop {
             .map_or_else(Vector3::zeros, |&body| forces::contact_force(&self.world, body))
     }
 
-    /// How far the hand's joints have come apart now (diagnostic; zero for a multibody).
+    /// The hand links (indices into the model's links) that touch the object after the last
+    /// physics step: a contact point within `within` of it (m; penetration counts).
+    pub fn links_touching_object(&self, within: f32) -> Vec<usize> {
+        let links = self.hand.link_bodies();
+        let mut touching = vec![false; links.len()];
+        forces::touching(&self.world, self.object, links, within, &mut touching);
+        touching.iter().enumerate().filter(|(_, t)| **t).map(|(l, _)| l).collect()
+    }
+
+    /// How far the hand's joints have come apart, and past their limits, now (zero apart for
+    /// a multibody).
     pub fn joint_violation(&self) -> JointViolation {
-        self.hand.violation(&self.world.bodies)
+        let mut violation = self.hand.violation(&self.world.bodies);
+        violation.limit_excess = (0..self.dof())
+            .map(|j| {
+                let (lower, upper) = self.hand.range(j);
+                let q = self.current.joints[j];
+                (lower - q).max(q - upper).max(0.0)
+            })
+            .fold(0.0, f32::max);
+        violation
     }
 }
 

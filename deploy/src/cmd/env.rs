@@ -330,6 +330,10 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         "mean_return": mean(&|e| e.episode_return),
         "mean_final_distance": mean(&|e| e.final_distance),
         "reward_terms": EpisodeStats::mean_terms(&done),
+        // The hand's joints under load, over all episodes: how far the chain came apart and
+        // went past its limits.
+        "max_joint_separation_m": done.iter().map(|e| e.max_joint_separation).fold(0.0, f32::max),
+        "max_limit_excess_rad": done.iter().map(|e| e.max_limit_excess).fold(0.0, f32::max),
         "sim_failures": counters.sim_failures,
         "non_finite_actions": counters.non_finite_actions,
         "clamped_actions": counters.clamped_actions,
@@ -346,6 +350,11 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
             summary["mean_final_distance"].as_f64().unwrap_or(0.0),
         );
         println!("mean reward terms per episode: {}", summary["reward_terms"]);
+        println!(
+            "hand joints: separated by up to {:.4} m, up to {:.3} rad past a limit",
+            summary["max_joint_separation_m"].as_f64().unwrap_or(0.0),
+            summary["max_limit_excess_rad"].as_f64().unwrap_or(0.0),
+        );
     }
     Ok(())
 }

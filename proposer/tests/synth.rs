@@ -64,12 +64,14 @@ fn a_synthesised_file_has_the_documented_tensors() {
     let bytes = std::fs::read(&path).unwrap();
     let tensors = SafeTensors::deserialize(&bytes).unwrap();
     let dof = synth.hand().model().dof();
-    let expected: [(&str, Dtype, Vec<usize>); 10] = [
+    let expected: [(&str, Dtype, Vec<usize>); 12] = [
         ("translation", Dtype::F32, vec![N, 3]),
         ("rotation", Dtype::F32, vec![N, 4]),
         ("joints", Dtype::F32, vec![N, dof]),
         ("object_pose", Dtype::F32, vec![N, 7]),
         ("valid", Dtype::U8, vec![N]),
+        ("held", Dtype::U8, vec![N]),
+        ("touching", Dtype::U8, vec![N, 6]),
         ("q1", Dtype::F32, vec![N]),
         ("penetration", Dtype::F32, vec![N]),
         ("table_penetration", Dtype::F32, vec![N]),
@@ -102,6 +104,7 @@ fn a_synthesised_file_has_the_documented_tensors() {
     let listed = DatasetManifest::read(&out).unwrap();
     assert_eq!(listed.objects.len(), 1);
     assert_eq!((listed.objects[0].grasps, listed.objects[0].valid), (N, back.valid_count()));
+    assert_eq!(listed.objects[0].held, back.held_count());
     assert!(temp_files(&out).is_empty());
 }
 

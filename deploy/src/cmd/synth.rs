@@ -20,7 +20,7 @@ use unidex_proposer::ProposerError;
 use unidex_proposer::synth::dataset::ObjectGrasps;
 use unidex_proposer::synth::{
     EnergyTerms, ObjectOutcome, SynthHand, SynthObserver, SynthParams, SynthProgress, Synthesizer,
-    synthesize_into,
+    ValidateParams, synthesize_into,
 };
 
 /// `unidex synth ...`: which objects, how many grasps, where to.
@@ -119,7 +119,8 @@ fn synth(args: &SynthArgs, threads: usize) -> anyhow::Result<Value> {
         &bars,
     )?;
     bars.finish();
-    Ok(summary(&outcomes, &args.out, start.elapsed().as_secs_f64(), threads))
+    let limits = &synthesizer.params().validate;
+    Ok(summary(&outcomes, &args.out, start.elapsed().as_secs_f64(), threads, limits))
 }
 
 /// The manifest entries the arguments select, in manifest order.
@@ -203,34 +204,43 @@ impl SynthObserver for Bars {
     }
 }
 
-/// The run's summary: counts and valid fractions over every selected object (synthesised now
-/// or found complete), the throughput of this run, per-category valid fractions, the mean of
-/// each final energy term and the Q1 distribution (all grasps, and valid ones).
-fn summary(outcomes: &[ObjectOutcome], out: &Path, seconds: f64, threads: usize) -> Value {
+/// The run's summary: counts and valid and held fractions over every selected object
+/// (synthesised now or found complete), the throughput of this run, the same counts per
+/// category, per scale and per category × scale with why the invalid grasps failed, the mean
+/// of each final energy term and the Q1 distribution (all grasps, and valid ones).
+fn summary(
+    outcomes: &[ObjectOutcome],
+    out: &Path,
+    seconds: f64,
+    threads: usize,
+    limits: &ValidateParams,
+) -> Value {
     let all = || outcomes.iter().flat_map(|o| &o.grasps.grasps);
     let optimised = all().count();
     let valid = all().filter(|g| g.valid).count();
+    let held = all().filter(|g| g.held).count();
     let fresh: Vec<&ObjectOutcome> = outcomes.iter().filter(|o| !o.skipped).collect();
     let run_optimised: usize = fresh.iter().map(|o| o.grasps.grasps.len()).sum();
     let run_valid: usize = fresh.iter().map(|o| o.grasps.valid_count()).sum();
     let core_hours = seconds * threads as f64 / 3600.0;
 
-    let mut categories: BTreeMap<&str, (usize, usize, usize)> = BTreeMap::new();
+    let mut per_category: BTreeMap<String, Cell> = BTreeMap::new();
+    let mut per_scale: BTreeMap<String, Cell> = BTreeMap::new();
+    let mut per_cell: BTreeMap<String, BTreeMap<String, Cell>> = BTreeMap::new();
     for o in outcomes {
-        let c = categories.entry(o.grasps.category.as_str()).or_default();
-        c.0 += 1;
-        c.1 += o.grasps.grasps.len();
-        c.2 += o.grasps.valid_count();
+        let (category, scale) = (o.grasps.category.clone(), format!("{:.2}", o.grasps.scale));
+        for cell in [
+            per_category.entry(category.clone()).or_default(),
+            per_scale.entry(scale.clone()).or_default(),
+            per_cell.entry(category).or_default().entry(scale).or_default(),
+        ] {
+            cell.add(&o.grasps, limits);
+        }
     }
-    let per_category: serde_json::Map<String, Value> = categories
-        .into_iter()
-        .map(|(name, (objects, n, v))| {
-            (
-                name.to_owned(),
-                json!({"objects": objects, "optimised": n, "valid": v, "valid_fraction": fraction(v, n)}),
-            )
-        })
-        .collect();
+    let cells = |m: BTreeMap<String, Cell>| -> Value {
+        Value::Object(m.into_iter().map(|(k, c)| (k, c.to_json())).collect())
+    };
+    let per_cell = Value::Object(per_cell.into_iter().map(|(k, m)| (k, cells(m))).collect());
     let energy_mean: serde_json::Map<String, Value> = EnergyTerms::NAMES
         .iter()
         .enumerate()
@@ -250,6 +260,8 @@ fn summary(outcomes: &[ObjectOutcome], out: &Path, seconds: f64, threads: usize)
         "optimised": optimised,
         "valid": valid,
         "valid_fraction": fraction(valid, optimised),
+        "held": held,
+        "held_fraction": fraction(held, optimised),
         "this_run": {
             "optimised": run_optimised,
             "valid": run_valid,
@@ -258,7 +270,9 @@ fn summary(outcomes: &[ObjectOutcome], out: &Path, seconds: f64, threads: usize)
             "grasps_per_minute": run_optimised as f64 / (seconds / 60.0).max(1e-9),
         },
         "valid_grasps_per_core_hour": run_valid as f64 / core_hours.max(1e-12),
-        "per_category": per_category,
+        "per_category": cells(per_category),
+        "per_scale": cells(per_scale),
+        "per_category_scale": per_cell,
         "energy_terms_mean": energy_mean,
         "penetration_mean": penetration_mean,
         "q1": quantiles(&q1_all),
@@ -321,6 +335,52 @@ fn diversity(outcomes: &[ObjectOutcome]) -> Value {
     })
 }
 
+/// Counts over the grasps of some objects: how many, valid, held, and why the invalid ones
+/// failed (a grasp may fail several ways).
+#[derive(Clone, Copy, Debug, Default)]
+struct Cell {
+    objects: usize,
+    optimised: usize,
+    valid: usize,
+    held: usize,
+    /// The hand no longer touched the object after some gravity run.
+    lost: usize,
+    /// The object went deeper into the hand than `max_penetration`.
+    penetrating: usize,
+    /// The hand reached deeper below the table than `max_table_penetration`.
+    through_table: usize,
+}
+
+impl Cell {
+    fn add(&mut self, grasps: &ObjectGrasps, limits: &ValidateParams) {
+        self.objects += 1;
+        for g in &grasps.grasps {
+            self.optimised += 1;
+            self.valid += usize::from(g.valid);
+            self.held += usize::from(g.held);
+            self.lost += usize::from(!g.touching.iter().all(|&t| t));
+            self.penetrating += usize::from(g.penetration > limits.max_penetration);
+            self.through_table += usize::from(g.table_penetration > limits.max_table_penetration);
+        }
+    }
+
+    fn to_json(self) -> Value {
+        json!({
+            "objects": self.objects,
+            "optimised": self.optimised,
+            "valid": self.valid,
+            "valid_fraction": fraction(self.valid, self.optimised),
+            "held": self.held,
+            "held_fraction": fraction(self.held, self.optimised),
+            "failed": {
+                "lost": self.lost,
+                "penetrating": self.penetrating,
+                "through_table": self.through_table,
+            },
+        })
+    }
+}
+
 fn fraction(part: usize, whole: usize) -> Value {
     if whole == 0 { Value::Null } else { json!(part as f64 / whole as f64) }
 }
@@ -353,6 +413,44 @@ fn quantiles(values: &[f32]) -> Value {
     })
 }
 
+/// The category × scale table: valid % (held %) per cell; for a cell with no valid grasp, the
+/// share of its grasps that lost the object, went into it, or through the table.
+fn print_table(s: &Value) {
+    let (Some(cells), Some(scales)) = (s["per_category_scale"].as_object(), s["per_scale"].as_object())
+    else {
+        return;
+    };
+    let percent = |c: &Value, key: &str| 100.0 * c[key].as_f64().unwrap_or(0.0);
+    println!("valid % (held %)  {}", scales.keys().map(|k| format!("{k:>13}")).collect::<String>());
+    for (category, row) in cells {
+        let mut line = format!("{category:<17}");
+        for scale in scales.keys() {
+            line += &match row.get(scale) {
+                Some(c) => format!(
+                    "{:>13}",
+                    format!("{:.0} ({:.0})", percent(c, "valid_fraction"), percent(c, "held_fraction"))
+                ),
+                None => format!("{:>13}", "–"),
+            };
+        }
+        println!("{line}");
+    }
+    for (category, row) in cells {
+        for (scale, c) in row.as_object().into_iter().flatten() {
+            if c["valid"] == 0 {
+                let n = c["optimised"].as_f64().unwrap_or(0.0).max(1.0);
+                let share = |key: &str| 100.0 * c["failed"][key].as_f64().unwrap_or(0.0) / n;
+                println!(
+                    "  {category} {scale}: no valid grasp; {:.0} % lost the object, {:.0} % went into it, {:.0} % through the table",
+                    share("lost"),
+                    share("penetrating"),
+                    share("through_table")
+                );
+            }
+        }
+    }
+}
+
 fn print_summary(s: &Value) {
     println!(
         "{} objects ({} synthesised, {} already complete) in {}",
@@ -371,16 +469,12 @@ fn print_summary(s: &Value) {
         s["this_run"]["threads"],
         s["valid_grasps_per_core_hour"].as_f64().unwrap_or(0.0)
     );
-    if let Some(categories) = s["per_category"].as_object() {
-        for (name, c) in categories {
-            println!(
-                "  {name}: {} / {} valid ({:.3})",
-                c["valid"],
-                c["optimised"],
-                c["valid_fraction"].as_f64().unwrap_or(0.0)
-            );
-        }
-    }
+    println!(
+        "held (object within the displacement limit): {} ({:.3})",
+        s["held"],
+        s["held_fraction"].as_f64().unwrap_or(0.0)
+    );
+    print_table(s);
     println!("mean energy terms: {}", s["energy_terms_mean"]);
     println!("Q1: {}", s["q1"]);
 }
@@ -403,6 +497,8 @@ mod tests {
             joints: vec![q; 22],
             object_pose,
             valid,
+            held: valid,
+            touching: [valid; 6],
             q1: 0.1,
             penetration: 0.0,
             table_penetration: 0.0,
@@ -484,6 +580,14 @@ mod tests {
             assert!(!first[key].is_null(), "{key}: {first}");
         }
         assert_eq!(first["per_category"]["box"]["optimised"], 2);
+        let cell = &first["per_category_scale"]["box"]["0.06"];
+        assert_eq!((cell["objects"].as_u64(), cell["optimised"].as_u64()), (Some(1), Some(2)), "{first}");
+        assert_eq!(first["per_scale"]["0.06"]["optimised"], 2);
+        // A valid grasp never lost the object, nor went into it.
+        let count = |key: &str| cell["failed"][key].as_u64().unwrap();
+        let valid = cell["valid"].as_u64().unwrap();
+        assert!(valid + count("lost").max(count("penetrating")) <= 2, "{cell}");
+        assert!(!first["held_fraction"].is_null());
         assert_eq!(first["energy_terms_mean"].as_object().unwrap().len(), EnergyTerms::NAMES.len());
         assert!(dir.path().join("grasps/box-000-s0.06.safetensors").exists());
         let again = synth(&args, 1).unwrap();

@@ -9,7 +9,9 @@
 //! | `rotation` | f32 | N×4 | hand root orientation, quaternion w, x, y, z |
 //! | `joints` | f32 | N×J | joint values in the order of the `joint_names` metadata (rad) |
 //! | `object_pose` | f32 | N×7 | the settled object's pose: translation (m), quaternion w, x, y, z |
-//! | `valid` | u8 | N | 1 where the grasp passed validation in the simulator |
+//! | `valid` | u8 | N | 1 where the grasp passed validation (the reference's: still touching after all six gravity runs) |
+//! | `held` | u8 | N | 1 where the object stayed within the displacement limit in all six runs |
+//! | `touching` | u8 | N×6 | 1 where the hand touched the object at the end of the run, per gravity direction (+x, −x, +y, −y, +z, −z) |
 //! | `q1` | f32 | N | the ε-metric Q1 (`common::metrics::q1`) |
 //! | `penetration` | f32 | N | deepest object surface point inside the hand (m) |
 //! | `table_penetration` | f32 | N | how far the hand reaches below the table top (m) |
@@ -37,16 +39,19 @@ use crate::error::ProposerError;
 use crate::synth::energy::TERM_COUNT;
 
 /// The `format` metadata of the files this module writes.
-/// Version 2 added the seventh energy term, hpen, and `table_penetration`.
-pub const FORMAT: &str = "unidex-grasps/2";
+/// Version 2 added the seventh energy term, hpen, and `table_penetration`; version 3 the
+/// reference validation (`valid` by touch) with `held` and `touching` beside it.
+pub const FORMAT: &str = "unidex-grasps/3";
 
 /// The tensor names of a dataset file, in the order of the table in the module docs.
-pub const TENSORS: [&str; 10] = [
+pub const TENSORS: [&str; 12] = [
     "translation",
     "rotation",
     "joints",
     "object_pose",
     "valid",
+    "held",
+    "touching",
     "q1",
     "penetration",
     "table_penetration",
@@ -68,8 +73,14 @@ pub struct GraspRecord {
     pub joints: Vec<f32>,
     /// The object's pose: translation (m), then quaternion `[w, x, y, z]`.
     pub object_pose: [f32; 7],
-    /// Whether the grasp passed validation.
+    /// Whether the grasp passed validation (the hand still touched the object after every
+    /// gravity run; penetration and table checks passed).
     pub valid: bool,
+    /// Whether the object stayed within the displacement limit in every run (penetration and
+    /// table checks passed).
+    pub held: bool,
+    /// Whether the hand touched the object at the end of each gravity run.
+    pub touching: [bool; 6],
     /// Its Q1.
     pub q1: f32,
     /// Object penetration into the hand (m).
@@ -118,6 +129,8 @@ pub struct ManifestObject {
     pub grasps: usize,
     /// Valid grasps among them.
     pub valid: usize,
+    /// Held grasps among them.
+    pub held: usize,
 }
 
 /// A dataset directory's `manifest.json`.
@@ -147,6 +160,12 @@ impl ObjectGrasps {
         self.grasps.iter().filter(|g| g.valid).count()
     }
 
+    /// Number of held grasps.
+    #[must_use]
+    pub fn held_count(&self) -> usize {
+        self.grasps.iter().filter(|g| g.held).count()
+    }
+
     /// The file's bytes; refuses grasps whose joint count differs from the joint names.
     pub fn to_bytes(&self) -> Result<Vec<u8>, ProposerError> {
         let n = self.grasps.len();
@@ -163,12 +182,18 @@ impl ObjectGrasps {
         let vector = |value: &dyn Fn(&GraspRecord) -> f32| -> Column {
             (vec![n], self.grasps.iter().flat_map(|g| value(g).to_le_bytes()).collect())
         };
-        let columns: [(Dtype, Column); 10] = [
+        let flags = |width: usize, row: &dyn Fn(&GraspRecord) -> Vec<bool>| -> Column {
+            let shape = if width == 1 { vec![n] } else { vec![n, width] };
+            (shape, self.grasps.iter().flat_map(row).map(u8::from).collect())
+        };
+        let columns: [(Dtype, Column); 12] = [
             (Dtype::F32, floats(3, &|g| g.translation.to_vec())),
             (Dtype::F32, floats(4, &|g| g.rotation.to_vec())),
             (Dtype::F32, floats(dof, &|g| g.joints.clone())),
             (Dtype::F32, floats(7, &|g| g.object_pose.to_vec())),
-            (Dtype::U8, (vec![n], self.grasps.iter().map(|g| u8::from(g.valid)).collect())),
+            (Dtype::U8, flags(1, &|g| vec![g.valid])),
+            (Dtype::U8, flags(1, &|g| vec![g.held])),
+            (Dtype::U8, flags(6, &|g| g.touching.to_vec())),
             (Dtype::F32, vector(&|g| g.q1)),
             (Dtype::F32, vector(&|g| g.penetration)),
             (Dtype::F32, vector(&|g| g.table_penetration)),
@@ -221,14 +246,27 @@ impl ObjectGrasps {
 
         let n = tensors.tensor("valid").map_err(bad)?.shape().first().copied().unwrap_or(0);
         let dof = joint_names.len();
-        let widths =
-            [Some(3), Some(4), Some(dof), Some(7), None, None, None, None, Some(6), Some(TERM_COUNT)];
+        let widths = [
+            Some(3),
+            Some(4),
+            Some(dof),
+            Some(7),
+            None,
+            None,
+            Some(6),
+            None,
+            None,
+            None,
+            Some(6),
+            Some(TERM_COUNT),
+        ];
+        let is_flag = |name: &str| matches!(name, "valid" | "held" | "touching");
         let mut columns: Vec<Vec<f32>> = Vec::with_capacity(TENSORS.len());
-        let mut valid = Vec::new();
-        for (&name, width) in TENSORS.iter().zip(widths) {
+        let mut flags: Vec<Vec<bool>> = vec![Vec::new(); TENSORS.len()];
+        for (c, (&name, width)) in TENSORS.iter().zip(widths).enumerate() {
             let view = tensors.tensor(name).map_err(bad)?;
             let shape: Vec<usize> = width.map_or(vec![n], |w| vec![n, w]);
-            let dtype = if name == "valid" { Dtype::U8 } else { Dtype::F32 };
+            let dtype = if is_flag(name) { Dtype::U8 } else { Dtype::F32 };
             if view.shape() != shape.as_slice() || view.dtype() != dtype {
                 return Err(ProposerError::BadDataset {
                     problem: format!(
@@ -238,8 +276,8 @@ impl ObjectGrasps {
                     ),
                 });
             }
-            if name == "valid" {
-                valid = view.data().to_vec();
+            if is_flag(name) {
+                flags[c] = view.data().iter().map(|&b| b != 0).collect();
                 columns.push(Vec::new());
             } else {
                 let values = view
@@ -257,12 +295,14 @@ impl ObjectGrasps {
                 rotation: array(row(1, i, 4)),
                 joints: row(2, i, dof).to_vec(),
                 object_pose: array(row(3, i, 7)),
-                valid: valid[i] != 0,
-                q1: columns[5][i],
-                penetration: columns[6][i],
-                table_penetration: columns[7][i],
-                displacement: array(row(8, i, 6)),
-                energy: array(row(9, i, TERM_COUNT)),
+                valid: flags[4][i],
+                held: flags[5][i],
+                touching: std::array::from_fn(|k| flags[6][i * 6 + k]),
+                q1: columns[7][i],
+                penetration: columns[8][i],
+                table_penetration: columns[9][i],
+                displacement: array(row(10, i, 6)),
+                energy: array(row(11, i, TERM_COUNT)),
             })
             .collect();
         Ok(Self {
@@ -345,6 +385,8 @@ mod tests {
             joints: vec![k; 3],
             object_pose: [0.0, 0.0, 0.04, 1.0, 0.0, 0.0, 0.0],
             valid: k > 0.5,
+            held: false,
+            touching: [true, k > 0.5, true, false, true, true],
             q1: 0.1 * k,
             penetration: 0.0005,
             table_penetration: 0.002,
@@ -417,6 +459,7 @@ mod tests {
                 file: ObjectGrasps::file_name("box-000-s0.08"),
                 grasps: 2,
                 valid: 1,
+                held: 0,
             }],
         };
         manifest.write(dir.path()).unwrap();

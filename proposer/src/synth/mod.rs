@@ -68,7 +68,7 @@ pub use run::{ObjectOutcome, SynthObserver, synthesize_into};
 pub use settle::SettleParams;
 pub use state::{HandState, Tangent};
 pub use synthesizer::{SynthParams, SynthProgress, Synthesizer};
-pub use validate::{ValidateParams, Validation, Validator};
+pub use validate::{GRAVITY_DIRECTIONS, GravityRun, ValidateParams, Validation, Validator};
 
 // Batches run on rayon's pool: what they share must be Sync, what each job owns Send.
 const _: () = {

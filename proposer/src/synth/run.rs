@@ -115,6 +115,7 @@ pub fn synthesize_into(
             file,
             grasps: grasps.grasps.len(),
             valid: grasps.valid_count(),
+            held: grasps.held_count(),
         });
         manifest.write(dir)?;
         observer.object_finished(&entry.id, &grasps, skipped);

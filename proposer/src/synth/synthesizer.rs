@@ -192,6 +192,8 @@ impl Synthesizer {
             joints: h.joints.iter().map(|&v| v as f32).collect(),
             object_pose: [t.x, t.y, t.z, o.w, o.i, o.j, o.k].map(|v| v as f32),
             valid: verdict.passed,
+            held: verdict.held,
+            touching: verdict.touching,
             q1: self.quality(object, pose, h, verdict)?,
             penetration: verdict.penetration,
             table_penetration: verdict.table_penetration,

@@ -1,24 +1,27 @@
-//! Grasp validation in the simulator (§A): a grasp is valid when it holds the object against
-//! gravity from each of the six axis directions, the object goes at most 1 mm into the hand,
+//! Grasp validation in the simulator (§A), the way the paper's dataset was validated
+//! (DexGraspNet's IsaacGym validator; `SPEC.md`, "Reference settings"): a stiff
+//! position-controlled hand (kp 1000) whose root stays fixed, friction 3 on hand and object,
+//! each touching link pressed into the object through the joints, then six runs of 100
+//! control steps, one per axis gravity direction. Where the defaults differ from the
+//! reference's (a 5 mm press instead of 1 mm, closed over 0.25 s without gravity, a finer
+//! solve), [`ValidateParams`] says why and `BENCHMARKS.md` has the measurements. A grasp is **valid** when the hand still
+//! touches the object at the end of every run, the object goes at most 1 mm into the hand,
 //! and the hand stays above the table it was synthesised on (at most 1 cm below z = 0: the
 //! validation worlds have no table, and a grasp through it is none a hand can take).
 //!
-//! Each direction gets a fresh rapier world with no table: the hand's root welded at the
-//! grasp pose, the object at its grasp pose. A grasp optimised to touch exerts no force, so
-//! the finger targets are set past the contacts and the position motors press (DexGraspNet's
-//! practice): first with gravity off for [`ValidateParams::close_duration`] — the press
-//! settles the contacts and moves the object a few millimetres, at most
-//! [`ValidateParams::max_displacement`] —, then with gravity along the direction, when the
-//! object must stay within `max_displacement` of where the close left it for
-//! [`ValidateParams::duration`].
+//! The same six runs give a second, stricter figure: a grasp is **held** when, besides the
+//! penetration and table checks, the object's frame stays within
+//! [`ValidateParams::max_displacement`] of its grasp pose throughout every run. Both verdicts
+//! are stored per grasp.
 //!
-//! The press: every link with a contact candidate within [`ValidateParams::contact_distance`]
-//! of the surface pushes [`ValidateParams::press_force`] along the object's inward normal at
-//! its nearest candidate. The finger targets are offset by the joint change whose motor
-//! torques (stiffness × offset) produce those forces: Δq = −(F/k) Σᵢ Jᵢᵀnᵢ, each joint's
-//! change at most [`ValidateParams::max_press`]. A press per link rather than per joint makes
-//! a fingertip touching at a short lever press as hard as a whole finger touching at a long
-//! one (`BENCHMARKS.md`, "Grasp synthesis", compares the two).
+//! The press: a grasp optimised to touch exerts no force, so the finger targets are set past
+//! the contacts. Every link with a contact candidate within
+//! [`ValidateParams::contact_distance`] of the surface is a touching link; for each finger, the
+//! joint change Δq of least norm that moves its deepest touching link's nearest candidate to
+//! [`ValidateParams::press_depth`] inside the surface (to first order, through the Jacobian) is
+//! added to the finger targets, each joint's change at most [`ValidateParams::max_press`].
+//! The motors, stiff and effort-limited, then squeeze with their full effort where the target
+//! lies past the object.
 
 use nalgebra::{Isometry3, Point3, Vector3, convert};
 use rayon::prelude::*;
@@ -35,7 +38,7 @@ use crate::synth::object::SceneObject;
 use crate::synth::state::{HandState, Tangent};
 
 /// The six gravity directions a grasp must hold against, in the order of
-/// [`Validation::displacements`]: +x, −x, +y, −y, +z, −z.
+/// [`Validation::touching`] and [`Validation::displacements`]: +x, −x, +y, −y, +z, −z.
 pub const GRAVITY_DIRECTIONS: [[f32; 3]; 6] =
     [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]];
 
@@ -44,25 +47,33 @@ pub const GRAVITY_DIRECTIONS: [[f32; 3]; 6] =
 #[serde(default, deny_unknown_fields)]
 pub struct ValidateParams {
     /// The validation worlds' physics; `gravity_direction` is overridden by each of
-    /// [`GRAVITY_DIRECTIONS`]. Default: the environment's `SimParams::default()` with
-    /// `table: false`, so the hand alone holds the object.
+    /// [`GRAVITY_DIRECTIONS`]. Default: the environment's `SimParams::default()` with the
+    /// reference validator's differences — no table (the hand alone holds the object), finger
+    /// stiffness 1000 N·m/rad, friction 3 on hand and object — and a finer solve (12 solver
+    /// iterations of 4 PGS sweeps, against 6 × 1): stiff motors pressing on a free object need
+    /// it (valid at scale 0.08: 17 % → 52 %, `BENCHMARKS.md`).
     pub sim: SimParams,
-    /// The force with which each touching link presses into the object (N): the finger
-    /// targets are offset by the joint change whose motor torques produce it. Default 4.
-    pub press_force: f64,
+    /// How far inside the object's surface the press puts each touching link's nearest contact
+    /// candidate (m). Default 0.005: the reference's 1 mm presses rapier's contacts too
+    /// lightly to hold (valid at scale 0.06: 29 % at 1 mm, 52 % at 5 mm, `BENCHMARKS.md`).
+    pub press_depth: f64,
     /// The largest change of one joint's target that a press makes (rad). Default 0.3.
     pub max_press: f64,
     /// A link touches when one of its contact candidates is closer to the object than this
     /// (m; inside counts). Default 0.005.
     pub contact_distance: f64,
-    /// Simulated time the hand closes to the squeezed targets with gravity off, before gravity
-    /// turns on (s). The press moves the object a little (a few mm) as the contacts settle;
-    /// the hold is measured from where the object is then. Default 0.25.
-    pub close_duration: f32,
-    /// Simulated time per gravity direction, after the close (s). Default 1.0.
-    pub duration: f32,
-    /// Largest distance the object's frame may move from its start while a direction is
-    /// simulated (m). Default 0.02.
+    /// Control steps over which the finger targets move evenly from the grasp to the pressed
+    /// targets with gravity off, before each gravity run. Default 15 (0.25 s). The reference
+    /// turns gravity on at once, the targets pressed from the first step; in rapier the stiff
+    /// fingers then strike the object and knock it loose (valid at scale 0.06: 15 % → 29 %).
+    pub close_steps: usize,
+    /// Control steps per gravity direction. Default 100 (1.67 s at 60 Hz), the reference's.
+    pub hold_steps: usize,
+    /// At the end of a run the hand touches the object when some hand–object contact point is
+    /// within this distance (m; inside counts). Default 0.001.
+    pub touch_distance: f32,
+    /// The held figure's limit: the largest distance the object's frame may move from its
+    /// grasp pose in a run (m). Default 0.02.
     pub max_displacement: f32,
     /// Largest depth of the object's surface points inside the hand (m). Default 0.001.
     pub max_penetration: f32,
@@ -74,12 +85,21 @@ pub struct ValidateParams {
 impl Default for ValidateParams {
     fn default() -> Self {
         Self {
-            sim: SimParams { table: false, ..SimParams::default() },
-            press_force: 4.0,
+            sim: SimParams {
+                table: false,
+                finger_stiffness: 1000.0,
+                object_friction: 3.0,
+                hand_friction: 3.0,
+                solver_iterations: 12,
+                pgs_iterations: 4,
+                ..SimParams::default()
+            },
+            press_depth: 0.005,
             max_press: 0.3,
             contact_distance: 0.005,
-            close_duration: 0.25,
-            duration: 1.0,
+            close_steps: 15,
+            hold_steps: 100,
+            touch_distance: 0.001,
             max_displacement: 0.02,
             max_penetration: 0.001,
             max_table_penetration: 0.01,
@@ -88,44 +108,25 @@ impl Default for ValidateParams {
 }
 
 impl ValidateParams {
-    /// Control steps simulated per direction under gravity: `duration` at the simulator's
-    /// control rate.
-    #[must_use]
-    pub fn steps(&self) -> usize {
-        self.control_steps(self.duration)
-    }
-
-    /// Control steps the hand closes without gravity: `close_duration` at the control rate.
-    #[must_use]
-    pub fn close_steps(&self) -> usize {
-        self.control_steps(self.close_duration)
-    }
-
-    fn control_steps(&self, seconds: f32) -> usize {
-        (seconds * self.sim.control_hz).round().max(0.0) as usize
-    }
-
-    /// `Ok` when the numbers make sense: a finite non-negative squeeze, contact distance and
-    /// duration, positive thresholds, and simulator parameters a world can be built from.
+    /// `Ok` when the numbers make sense: finite non-negative depths, distances and limits, at
+    /// least one step per run, and simulator parameters a world can be built from.
     pub fn validate(&self) -> Result<(), ProposerError> {
-        let bad = |what, value: f64| {
-            Err(ProposerError::InvalidParams {
-                what, problem: format!("{value} is not a finite number ≥ 0")
-            })
-        };
+        let bad = |what, problem: String| Err(ProposerError::InvalidParams { what, problem });
         for (what, value) in [
-            ("validate.press_force", self.press_force),
+            ("validate.press_depth", self.press_depth),
             ("validate.max_press", self.max_press),
             ("validate.contact_distance", self.contact_distance),
-            ("validate.close_duration", f64::from(self.close_duration)),
-            ("validate.duration", f64::from(self.duration)),
+            ("validate.touch_distance", f64::from(self.touch_distance)),
             ("validate.max_displacement", f64::from(self.max_displacement)),
             ("validate.max_penetration", f64::from(self.max_penetration)),
             ("validate.max_table_penetration", f64::from(self.max_table_penetration)),
         ] {
             if !(value.is_finite() && value >= 0.0) {
-                return bad(what, value);
+                return bad(what, format!("{value} is not a finite number ≥ 0"));
             }
+        }
+        if self.hold_steps == 0 {
+            return bad("validate.hold_steps", "0: a run needs at least one step".into());
         }
         self.sim.validate()?;
         Ok(())
@@ -135,18 +136,32 @@ impl ValidateParams {
 /// The verdict on one grasp.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Validation {
-    /// Held in every direction, and both penetrations within their limits.
+    /// Valid, the reference's way: the hand touched the object at the end of every run, and
+    /// both penetrations are within their limits.
     pub passed: bool,
-    /// Whether the object stayed in the hand, per direction of [`GRAVITY_DIRECTIONS`].
-    pub held: [bool; 6],
-    /// The object's largest displacement from its start per direction (m); the simulation of
-    /// a direction stops once it is past the limit, and a world gone non-finite reads
-    /// infinity.
+    /// Held: the object stayed within `max_displacement` in every run, and both penetrations
+    /// are within their limits.
+    pub held: bool,
+    /// Whether the hand touched the object at the end of the run, per direction of
+    /// [`GRAVITY_DIRECTIONS`].
+    pub touching: [bool; 6],
+    /// The object's largest displacement from its grasp pose per direction (m); a world gone
+    /// non-finite reads infinity.
     pub displacements: [f32; 6],
     /// Deepest object surface point inside the hand (m, ≥ 0), by the hand SDF.
     pub penetration: f32,
     /// How far the hand reaches below the table top z = 0 (m, ≥ 0).
     pub table_penetration: f32,
+}
+
+/// What one gravity run ends with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GravityRun {
+    /// The hand touched the object at the end.
+    pub touching: bool,
+    /// The object's largest displacement from its grasp pose (m; infinity for a world gone
+    /// non-finite).
+    pub displacement: f32,
 }
 
 /// Validates grasps of one hand.
@@ -181,25 +196,22 @@ impl<'a> Validator<'a> {
         let penetration = object_penetration(&self.sdf, &poses, object.surface_points())?;
         let table_penetration = table_penetration(self.hand.model(), &poses, 0.0)?;
         let targets = self.squeeze_targets(object, grasp)?;
-        let displacements: Vec<f32> = GRAVITY_DIRECTIONS
+        let runs: Vec<GravityRun> = GRAVITY_DIRECTIONS
             .par_iter()
-            .map(|&direction| self.hold(object, pieces, grasp, &targets, direction))
+            .map(|&direction| self.run(object, pieces, grasp, &targets, direction, &mut |_, _, _| {}))
             .collect::<Result<_, _>>()?;
-        let mut out = Validation {
-            passed: false,
-            held: [false; 6],
-            displacements: [0.0; 6],
+        let touching: [bool; 6] = std::array::from_fn(|k| runs[k].touching);
+        let displacements: [f32; 6] = std::array::from_fn(|k| runs[k].displacement);
+        let clean = penetration <= self.params.max_penetration
+            && table_penetration <= self.params.max_table_penetration;
+        Ok(Validation {
+            passed: clean && touching.iter().all(|&t| t),
+            held: clean && displacements.iter().all(|&d| d <= self.params.max_displacement),
+            touching,
+            displacements,
             penetration,
             table_penetration,
-        };
-        for (k, d) in displacements.into_iter().enumerate() {
-            out.displacements[k] = d;
-            out.held[k] = d <= self.params.max_displacement;
-        }
-        out.passed = out.held.iter().all(|&h| h)
-            && penetration <= self.params.max_penetration
-            && table_penetration <= self.params.max_table_penetration;
-        Ok(out)
+        })
     }
 
     /// The deepest point of `object`'s surface cloud inside the hand at `grasp` (m).
@@ -222,6 +234,7 @@ impl<'a> Validator<'a> {
         grasp: &HandState,
     ) -> Result<Vec<f64>, ProposerError> {
         let chain = self.hand.chain();
+        let coupling = self.hand.coupling();
         let mut poses = vec![Isometry3::identity(); chain.link_count()];
         chain.forward(grasp, &mut poses)?;
         // Each touching link's nearest candidate: (signed distance, point, outward normal).
@@ -235,83 +248,101 @@ impl<'a> Validator<'a> {
                 nearest[p.link] = Some((surface.distance, x, surface.normal));
             }
         }
-        // Position motors of stiffness k turn a target offset Δq into torques k·Δq; the offset
-        // whose torques make each touching link i push F into the object is
-        // Δq = −(F/k) Σᵢ ∂dᵢ/∂q (statics: τ = Jᵀf, with ∂dᵢ/∂q = Jᵢᵀnᵢ). Links only the root
-        // moves add nothing: they can push back, not press.
-        let coupling = self.hand.coupling();
-        let mut torque = Tangent::zeros(chain.dof());
-        let mut forces = LinkForces::new(chain.link_count());
-        for (link, contact) in nearest.iter().enumerate() {
-            if let Some((_, point, normal)) = contact {
-                forces.add(link, point, normal);
+        // One row per finger, for its deepest touching link: ∂d/∂q = Jᵀn over the actuated
+        // joints (the coupling folded in), and the change of distance it is asked for. Two
+        // links of one finger share its joints, and their nearly parallel rows would ask for
+        // large opposite joint changes. Links only the root moves have no row: they can push
+        // back, not press.
+        let links = &self.hand.model().links;
+        let finger = |mut l: usize| {
+            while let Some(p) = links[l].parent.filter(|&p| p != 0) {
+                l = p;
+            }
+            l
+        };
+        let mut deepest: Vec<Option<(usize, Candidate)>> = vec![None; links.len()];
+        for (link, contact) in nearest.iter().enumerate().filter(|(l, _)| *l != 0) {
+            let Some(c) = contact else { continue };
+            let slot = &mut deepest[finger(link)];
+            if slot.is_none_or(|(_, (d, _, _))| c.0 < d) {
+                *slot = Some((link, *c));
             }
         }
-        chain.pull_back(grasp, &poses, &mut forces, &mut torque);
-        coupling.fold_gradient(&grasp.joints, &mut torque.joints)?;
-        let scale = self.params.press_force / f64::from(self.params.sim.finger_stiffness);
+        // The fingers share no joint, so the least-norm change is each finger's own:
+        // Δq = g (wanted / |g|²).
         let limit = self.params.max_press;
+        let mut change = vec![0.0; chain.dof()];
+        for (link, (distance, point, normal)) in deepest.into_iter().flatten() {
+            let mut forces = LinkForces::new(chain.link_count());
+            forces.add(link, &point, &normal);
+            let mut gradient = Tangent::zeros(chain.dof());
+            chain.pull_back(grasp, &poses, &mut forces, &mut gradient);
+            coupling.fold_gradient(&grasp.joints, &mut gradient.joints)?;
+            let norm2: f64 = gradient.joints.iter().map(|g| g * g).sum();
+            if norm2 > 1e-12 {
+                let wanted = -(distance + self.params.press_depth);
+                for (c, g) in change.iter_mut().zip(&gradient.joints) {
+                    *c += g * wanted / norm2;
+                }
+            }
+        }
         let mut targets = grasp.joints.clone();
-        for ((t, g), joint) in targets.iter_mut().zip(&torque.joints).zip(&self.hand.model().joints) {
-            *t = joint.clamp(*t - (scale * g).clamp(-limit, limit));
+        for ((t, d), joint) in targets.iter_mut().zip(&change).zip(&self.hand.model().joints) {
+            *t = joint.clamp(*t + d.clamp(-limit, limit));
         }
         coupling.apply(&mut targets)?;
         Ok(targets)
     }
 
-    /// The object's largest displacement (m) while the hand, welded at `grasp` and driven to
-    /// `targets`, holds it under gravity along `direction`.
-    fn hold(
+    /// One gravity run: the hand's root fixed at `grasp`, its joints driven to `targets` (from
+    /// [`Validator::squeeze_targets`]), `close_steps` without gravity and `hold_steps` with
+    /// gravity along `direction`; `observe` sees the world after every control step.
+    pub fn run(
         &self,
         object: &SceneObject,
         pieces: &[Mesh],
         grasp: &HandState,
         targets: &[f64],
         direction: [f32; 3],
-    ) -> Result<f32, ProposerError> {
+        observe: &mut dyn FnMut(usize, &Tabletop, &SimState),
+    ) -> Result<GravityRun, ProposerError> {
         let params = SimParams { gravity_direction: direction, ..self.params.sim.clone() };
         let model = self.hand.model();
         let mut world = Tabletop::new(model, pieces, &params)?;
         let joints: Vec<f32> = grasp.joints.iter().map(|&q| q as f32).collect();
         world.place(&convert(*object.pose()), &convert(grasp.root()), &joints)?;
-        let fingers: Vec<f32> =
-            self.hand.coupling().actuation().finger_joints().iter().map(|&j| targets[j] as f32).collect();
-        let mut state = SimState::default();
-        // A blown-up world is a grasp that failed, not a failed run.
-        let step = |world: &mut Tabletop, state: &mut SimState| match world.step(&[0.0; 6], &fingers) {
-            Ok(()) => {
-                world.state(state);
-                Ok(true)
-            }
-            Err(SimError::NonFiniteState { .. }) => Ok(false),
-            Err(e) => Err(ProposerError::from(e)),
-        };
-        world.set_gravity(&Vector3::zeros());
+        let actuated = self.hand.coupling().actuation().finger_joints();
+        let pressed: Vec<f32> = actuated.iter().map(|&j| targets[j] as f32).collect();
+        let open: Vec<f32> = actuated.iter().map(|&j| joints[j]).collect();
+        let mut fingers = pressed.clone();
         let placed = object.pose().translation.vector.cast::<f32>();
-        world.state(&mut state);
-        for _ in 0..self.params.close_steps() {
-            if !step(&mut world, &mut state)? {
-                return Ok(f32::INFINITY);
+        let mut state = SimState::default();
+        let mut displacement = 0.0f32;
+        let close = self.params.close_steps;
+        world.set_gravity(&Vector3::zeros());
+        for step in 0..close + self.params.hold_steps {
+            if step < close {
+                let t = (step + 1) as f32 / close as f32;
+                for ((f, o), p) in fingers.iter_mut().zip(&open).zip(&pressed) {
+                    *f = o + (p - o) * t;
+                }
             }
-        }
-        // A press that shoves the object out of place is no grasp either.
-        let pushed = (state.object.translation.vector - placed).norm();
-        if pushed > self.params.max_displacement {
-            return Ok(pushed);
-        }
-        let start = state.object.translation.vector;
-        world.set_gravity(&params.gravity_vector());
-        let mut largest = 0.0f32;
-        for _ in 0..self.params.steps() {
-            if !step(&mut world, &mut state)? {
-                return Ok(f32::INFINITY);
+            if step == close {
+                world.set_gravity(&params.gravity_vector());
             }
-            largest = largest.max((state.object.translation.vector - start).norm());
-            if largest > self.params.max_displacement {
-                break;
+            match world.step(&[0.0; 6], &fingers) {
+                Ok(()) => world.state(&mut state),
+                // A blown-up world is a grasp that failed, not a failed run.
+                Err(SimError::NonFiniteState { .. }) => {
+                    return Ok(GravityRun { touching: false, displacement: f32::INFINITY });
+                }
+                Err(e) => return Err(e.into()),
             }
+            observe(step, &world, &state);
+            displacement = displacement.max((state.object.translation.vector - placed).norm());
         }
-        Ok(largest)
+        let touching = !world.links_touching_object(self.params.touch_distance).is_empty();
+        Ok(GravityRun { touching, displacement })
     }
 }
 

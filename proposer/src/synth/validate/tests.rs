@@ -101,8 +101,8 @@ fn best_force_closure(hand: &SynthHand, object: &SceneObject, state: &HandState)
         .fold((f64::INFINITY, 0.0), |best, t| if t.0 < best.0 { t } else { best })
 }
 
-/// The enveloping grasp holds in all six directions within 2 cm, does not go 1 mm into the
-/// box, and has contacts whose normals nearly cancel (low E_fc).
+/// The enveloping grasp still touches the box after all six runs and keeps it within 2 cm,
+/// does not go 1 mm into it, and has contacts whose normals nearly cancel (low E_fc).
 #[test]
 fn an_enveloping_grasp_of_a_box_passes() {
     let hand = SynthHand::shadow_hand().unwrap();
@@ -110,7 +110,7 @@ fn an_enveloping_grasp_of_a_box_passes() {
     let (object, prepared) = box_against_the_palm();
     let grasp = enveloping(&validator, &object);
     let verdict = validator.validate(&object, &prepared.pieces, &grasp).unwrap();
-    assert!(verdict.passed, "{verdict:?}");
+    assert!(verdict.passed && verdict.held, "{verdict:?}");
     assert!(verdict.penetration <= 0.001 && verdict.table_penetration == 0.0);
     let (fc, dis) = best_force_closure(&hand, &object, &grasp);
     // Four parallel normals would give 16; an initial grasp's typically several.
@@ -118,7 +118,7 @@ fn an_enveloping_grasp_of_a_box_passes() {
 }
 
 /// The same grasp pushed 5 mm into the box fails on penetration; the hand opened flat next to
-/// the box touches nothing and lets it fall in every direction but the one into the palm.
+/// the box touches nothing and lets it fall away in every direction but the one into the palm.
 #[test]
 fn a_penetrating_grasp_and_an_open_hand_fail() {
     let hand = SynthHand::shadow_hand().unwrap();
@@ -136,9 +136,10 @@ fn a_penetrating_grasp_and_an_open_hand_fail() {
         "nothing touches, nothing closes"
     );
     let verdict = validator.validate(&object, &prepared.pieces, &open).unwrap();
-    assert!(!verdict.passed, "{verdict:?}");
-    let fell = verdict.held.iter().filter(|&&h| !h).count();
+    assert!(!verdict.passed && !verdict.held, "{verdict:?}");
+    let fell = verdict.touching.iter().filter(|&&t| !t).count();
     assert!(fell >= 5, "{verdict:?}");
+    assert!(verdict.displacements.iter().filter(|&&d| d > 0.1).count() >= 5, "{verdict:?}");
 }
 
 /// The enveloping grasp lowered, box and all, until the hand reaches 2 cm below the table top
@@ -159,23 +160,23 @@ fn a_grasp_through_the_table_fails() {
     let pose = Translation3::new(0.0, 0.0, -down) * object.pose();
     let sunk_object = SceneObject::from_prepared(&prepared, pose).unwrap();
     let verdict = validator.validate(&sunk_object, &prepared.pieces, &sunk).unwrap();
-    assert!(verdict.held.iter().all(|&h| h) && !verdict.passed, "{verdict:?}");
+    assert!(verdict.touching.iter().all(|&t| t), "{verdict:?}");
+    assert!(!verdict.passed && !verdict.held, "{verdict:?}");
     assert!((verdict.table_penetration - 0.02).abs() < 1e-4, "{verdict:?}");
     assert!(above.passed, "{above:?}");
 }
 
-/// The press is what holds: the enveloping grasp's fingers closed to the grasp itself (no
-/// press) let the box go, and the press's targets close only the joints of fingers that touch.
+/// The press closes only the fingers that touch, each by about `press_depth` into the object
+/// (first order, through the Jacobian: the deepest surface point goes up to twice as deep as
+/// the links turn); without one (`max_press` 0) the targets are the grasp.
 #[test]
-fn the_press_holds_the_grasp() {
+fn the_press_closes_the_touching_fingers_into_the_object() {
     let hand = SynthHand::shadow_hand().unwrap();
-    let (object, prepared) = box_against_the_palm();
+    let (object, _) = box_against_the_palm();
     let unpressed =
-        Validator::new(&hand, ValidateParams { press_force: 0.0, ..ValidateParams::default() }).unwrap();
+        Validator::new(&hand, ValidateParams { max_press: 0.0, ..ValidateParams::default() }).unwrap();
     let grasp = enveloping(&unpressed, &object);
     assert_eq!(unpressed.squeeze_targets(&object, &grasp).unwrap(), grasp.joints);
-    let verdict = unpressed.validate(&object, &prepared.pieces, &grasp).unwrap();
-    assert!(!verdict.passed, "{verdict:?}");
 
     let pressed = Validator::new(&hand, ValidateParams::default()).unwrap();
     let targets = pressed.squeeze_targets(&object, &grasp).unwrap();
@@ -185,18 +186,33 @@ fn the_press_holds_the_grasp() {
         targets[j] - grasp.joints[j]
     };
     // MF, RF and LF were closed onto the box (`enveloping`); FF was left hooked in the air.
-    assert!(moved("MFJ2") > 0.01 && moved("RFJ2") > 0.01 && moved("LFJ2") > 0.01, "{targets:?}");
+    let closed = ["MFJ2", "RFJ2", "LFJ2"].map(moved);
+    assert!(closed.iter().all(|&d| d > 0.002), "{closed:?}");
     assert_eq!(moved("FFJ2"), 0.0, "FF touches nothing");
+    let at_targets = HandState { joints: targets, ..grasp.clone() };
+    let depth = f64::from(pressed.penetration(&object, &at_targets).unwrap());
+    let planned = pressed.params().press_depth;
+    assert!((0.5 * planned..2.0 * planned).contains(&depth), "pressed {depth} m deep, planned {planned} m");
 }
 
 #[test]
 fn defaults_are_documented() {
     let p = ValidateParams::default();
-    assert_eq!((p.press_force, p.max_press, p.contact_distance), (4.0, 0.3, 0.005));
-    assert_eq!((p.close_duration, p.duration), (0.25, 1.0));
+    assert_eq!((p.press_depth, p.max_press, p.contact_distance), (0.005, 0.3, 0.005));
+    assert_eq!((p.close_steps, p.hold_steps, p.touch_distance), (15, 100, 0.001));
     assert_eq!((p.max_displacement, p.max_penetration, p.max_table_penetration), (0.02, 0.001, 0.01));
-    assert_eq!(p.sim, SimParams { table: false, ..SimParams::default() });
-    assert_eq!((p.close_steps(), p.steps()), (15, 60));
-    let err = ValidateParams { press_force: f64::NAN, ..p }.validate().unwrap_err().to_string();
-    assert!(err.contains("validate.press_force"), "{err}");
+    let reference = SimParams {
+        table: false,
+        finger_stiffness: 1000.0,
+        object_friction: 3.0,
+        hand_friction: 3.0,
+        solver_iterations: 12,
+        pgs_iterations: 4,
+        ..SimParams::default()
+    };
+    assert_eq!(p.sim, reference);
+    let err = ValidateParams { press_depth: f64::NAN, ..p.clone() }.validate().unwrap_err().to_string();
+    assert!(err.contains("validate.press_depth"), "{err}");
+    let err = ValidateParams { hold_steps: 0, ..p }.validate().unwrap_err().to_string();
+    assert!(err.contains("validate.hold_steps"), "{err}");
 }

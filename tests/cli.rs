@@ -377,6 +377,27 @@ fn plot_draws_the_learning_curve_and_names_a_bad_line() {
     assert!(!png.exists(), "nothing written for a refused file");
 }
 
+/// `env rollout --policy replay-goal` executes a dataset's valid grasps; it refuses a selection
+/// the dataset has no valid grasp of, and `--goals` without the policy.
+#[test]
+fn replay_goal_executes_a_datasets_valid_grasps() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps");
+    let goals = out.to_str().unwrap();
+    let synth = ["synth", "--category", "box", "--instances", "1", "--scale", "0.06", "--per-object", "4"];
+    let summary = json(&[&synth[..], &["--out", goals, "--json", "--log", "warn"]].concat());
+    assert!(summary["valid"].as_u64().unwrap() > 0, "the test needs a valid grasp: {summary}");
+    let rollout = ["env", "rollout", "--policy", "replay-goal", "--goals", goals, "--episodes", "2"];
+    let v = json(&[&rollout[..], &["--category", "box", "--scale", "0.06", "--json"]].concat());
+    assert_eq!((v["episodes"].as_u64(), v["policy"].as_str()), (Some(2), Some("replay-goal")), "{v}");
+    assert!((0.0..=1.0).contains(&v["success_rate"].as_f64().unwrap()), "{v}");
+    assert!(v["max_joint_separation_m"].as_f64().unwrap() > 0.0, "{v}");
+    let said = failure(&[&rollout[..], &["--category", "cylinder"]].concat());
+    assert!(said.contains("has no valid grasp"), "{said}");
+    let said = failure(&["env", "rollout", "--policy", "scripted", "--goals", goals, "--episodes", "1"]);
+    assert!(said.contains("--goals goes with --policy replay-goal"), "{said}");
+}
+
 #[test]
 fn synth_writes_the_documented_dataset_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
@@ -420,6 +441,8 @@ fn synth_writes_the_documented_dataset_and_resumes() {
         ("joints", vec![2, 22]),
         ("object_pose", vec![2, 7]),
         ("valid", vec![2]),
+        ("held", vec![2]),
+        ("touching", vec![2, 6]),
         ("q1", vec![2]),
         ("penetration", vec![2]),
         ("table_penetration", vec![2]),

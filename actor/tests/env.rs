@@ -361,3 +361,40 @@ fn smoothing_applies_a_blend_of_the_new_action_and_the_last_applied_one() {
     hand.finger_targets(&first[6..], &mut targets);
     assert!(targets.iter().all(|t| t.abs() < 1e-5), "{targets:?}");
 }
+
+/// Placed goals: each reset drops the goal's object in the goal's resting orientation turned
+/// about the vertical alone, the goal turns with it, and a set the pool cannot serve is refused.
+#[test]
+fn a_placed_goal_drops_its_object_as_it_rested_at_a_random_yaw() {
+    use unidex_actor::env::PlacedGoal;
+    use unidex_common::env::Goal;
+
+    let pool = pool(&["box"], 0.08, 2);
+    let hand = hand();
+    let mut env = GraspEnv::new(Arc::clone(&hand), Arc::clone(&pool), Arc::new(EnvParams::default()), 3);
+    // Resting on a side: a quarter turn about x.
+    let rest = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f32::consts::FRAC_PI_2);
+    let root_in_object = nalgebra::Isometry3::translation(0.0, 0.0, 0.12);
+    let goal = Goal { root_in_object, joints: vec![0.1; hand.model.dof()] };
+    let placed = PlacedGoal { object: 1, rest, goal: goal.clone() };
+    let far = PlacedGoal { object: 2, ..placed.clone() };
+    assert!(env.set_placed_goals(Some(Arc::from(vec![far]))).is_err(), "object 2 is outside a pool of 2");
+    assert!(env.set_placed_goals(Some(Arc::from(Vec::new()))).is_err(), "an empty set");
+    env.set_placed_goals(Some(Arc::from(vec![placed]))).unwrap();
+    let mut yaws = Vec::new();
+    for _ in 0..3 {
+        env.reset().unwrap();
+        assert_eq!(env.object().id, pool.id(1));
+        let object = env.state().object;
+        // The settled orientation differs from the resting one by a turn about z only.
+        let turn = object.rotation * rest.inverse();
+        let tilt = (turn * Vector3::z()).angle(&Vector3::z());
+        assert!(tilt < 0.05, "tilted {tilt} rad away from the resting orientation");
+        yaws.push(turn.euler_angles().2);
+        // The hand's goal, and so its start, is in the object's frame.
+        let goal_world = object * root_in_object;
+        let start = env.state().root.translation.vector;
+        assert!((start - goal_world.translation.vector).norm() > 0.05, "the hand starts away from its goal");
+    }
+    assert!(yaws.windows(2).any(|w| (w[0] - w[1]).abs() > 0.1), "random yaws: {yaws:?}");
+}

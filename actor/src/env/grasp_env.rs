@@ -44,6 +44,19 @@ pub struct EpisodeOrigin {
     pub start_limit: Option<f32>,
 }
 
+/// A goal grasp with the object placement it was made for: what `env rollout --policy
+/// replay-goal` draws its episodes from (a synthesis dataset's valid grasps).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlacedGoal {
+    /// The object's index in the environment's pool.
+    pub object: usize,
+    /// The object's resting orientation when the grasp was made; an episode drops it so, turned
+    /// by a random yaw about the vertical.
+    pub rest: UnitQuaternion<f32>,
+    /// The grasp, in the object's frame (it turns with the object).
+    pub goal: Goal,
+}
+
 /// Counters of bad input an environment absorbed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct EnvCounters {
@@ -76,6 +89,8 @@ pub struct GraspEnv {
     resets: u64,
     world: Option<Tabletop>,
     goal_override: Option<Goal>,
+    /// Placed goals every reset draws one of (object, orientation and goal together).
+    placed_goals: Option<Arc<[PlacedGoal]>>,
     /// The start curriculum's frontier for the next reset (`None` without a curriculum).
     start_limit: Option<f32>,
     episode: Episode,
@@ -137,6 +152,7 @@ impl GraspEnv {
             resets: 0,
             world: None,
             goal_override: None,
+            placed_goals: None,
             start_limit,
             episode: Episode::default(),
             state: SimState::default(),
@@ -150,20 +166,52 @@ impl GraspEnv {
         self.goal_override = goal;
     }
 
-    /// Starts a new episode: a random object of the pool in a random orientation, dropped and
-    /// settled (not counted as steps), the hand above it, palm down, at a random yaw.
+    /// Draw every following episode from `goals` (uniformly): its object, dropped in the
+    /// goal's resting orientation turned by a random yaw, and its goal. `None` goes back to
+    /// random objects and orientations. Refuses an empty set or an object outside the pool.
+    pub fn set_placed_goals(&mut self, goals: Option<Arc<[PlacedGoal]>>) -> Result<(), EnvError> {
+        if let Some(g) = &goals {
+            if g.is_empty() {
+                return Err(EnvError::Params("the set of placed goals is empty".into()));
+            }
+            if let Some(bad) = g.iter().find(|g| g.object >= self.pool.len()) {
+                return Err(EnvError::Params(format!(
+                    "a placed goal's object {} is outside the pool of {}",
+                    bad.object,
+                    self.pool.len()
+                )));
+            }
+        }
+        self.placed_goals = goals;
+        Ok(())
+    }
+
+    /// Starts a new episode: a random object of the pool in a random orientation (or a placed
+    /// goal's, see [`GraspEnv::set_placed_goals`]), dropped and settled (not counted as steps),
+    /// the hand away from its goal as [`EnvParams::approach`] says.
     pub fn reset(&mut self) -> Result<(), EnvError> {
         let (rng_word_pos, start_limit) = (self.rng.get_word_pos(), self.start_limit);
-        let index = self.rng.random_range(0..self.pool.len());
+        let placed = match &self.placed_goals {
+            Some(goals) => Some(goals[self.rng.random_range(0..goals.len())].clone()),
+            None => None,
+        };
+        let index = match &placed {
+            Some(p) => p.object,
+            None => self.rng.random_range(0..self.pool.len()),
+        };
         let object = Arc::clone(self.pool.get(index)?);
         // A fresh world per episode: rapier's contact and solver caches carry history, and an
         // episode must depend only on its seed and its actions (replay re-simulates it).
         let sim_error = |e| EnvError::Sim { object: object.id.clone(), source: e };
         let mut world =
             Tabletop::new(&self.hand.model, &object.pieces, &self.params.sim).map_err(sim_error)?;
-        let rotation = match self.params.drop_rotation {
-            Some([w, x, y, z]) => UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-            None => uniform_rotation(&mut self.rng),
+        let rotation = match (&placed, self.params.drop_rotation) {
+            (Some(p), _) => {
+                let yaw = self.rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * p.rest
+            }
+            (None, Some([w, x, y, z])) => UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+            (None, None) => uniform_rotation(&mut self.rng),
         };
         // Settle first, with the hand well out of the way; then place it over the object.
         drop_and_settle(
@@ -178,7 +226,9 @@ impl GraspEnv {
         world.state(&mut self.state);
         let settled = self.state.object;
         let start = Point3::from(settled.translation.vector);
-        let goal = match self.goal_override.as_ref().or(self.params.goal.as_ref()) {
+        let given =
+            placed.as_ref().map(|p| &p.goal).or(self.goal_override.as_ref()).or(self.params.goal.as_ref());
+        let goal = match given {
             Some(goal) => {
                 if goal.joints.len() != self.hand.model.dof() {
                     return Err(EnvError::Params(format!(

@@ -9,9 +9,9 @@
 //! | `curriculum.rs` | [`StartCurriculum`], [`Frontier`]: start distances that grow with success |
 //! | `object_pool.rs` | [`ObjectPool`]: the prepared objects resets draw from |
 //! | `canonical.rs` | [`YawFrame`]: state canonicalisation about z |
-//! | `grasp_env.rs` | [`GraspEnv`]: one environment's reset and step |
+//! | `grasp_env.rs` | [`GraspEnv`]: one environment's reset (a random object, or a [`PlacedGoal`]'s) and step |
 //! | `vec_env.rs` | [`VecEnv`]: N environments, flat arrays, auto-reset |
-//! | `scripted.rs` | [`ScriptedGrasp`]: approach, close, lift — the proof the physics can grasp |
+//! | `scripted.rs` | [`ScriptedGrasp`]: approach, close (with a squeeze past the goal), lift — the proof the physics can grasp |
 //! | `error.rs` | [`EnvError`] |
 //!
 //! The observation layout and reward definitions themselves live in `unidex_common::env`, so
@@ -32,7 +32,7 @@ pub use canonical::YawFrame;
 pub use curriculum::{Frontier, StartCurriculum};
 pub use error::EnvError;
 pub use finger_actions::{FingerActions, Reach};
-pub use grasp_env::{EnvCounters, EpisodeOrigin, GraspEnv, StepOutcome};
+pub use grasp_env::{EnvCounters, EpisodeOrigin, GraspEnv, PlacedGoal, StepOutcome};
 pub use hand_setup::HandSetup;
 pub use object_pool::ObjectPool;
 pub use params::{Approach, DefaultGoal, EnvParams};

@@ -21,6 +21,10 @@ pub struct ScriptedGrasp {
     /// Root z command while lifting (in [0, 1]). Default: 4 mm per control step (0.24 m/s)
     /// at the simulator's root step, or full speed where that is slower.
     pub lift_command: f32,
+    /// How far past the goal the flexion joints are driven while closing and lifting (rad,
+    /// along [`HandSetup::flexion`]). Default 0: the default goal has its squeeze built in; a
+    /// synthesised grasp only touches, and its fingers must press to hold.
+    pub squeeze: f32,
     translation_step: f32,
     rotation_step: f32,
     lift_height: f32,
@@ -29,6 +33,8 @@ pub struct ScriptedGrasp {
     start_z: Vec<f32>,
     /// Joint angles of the open hand (all zero).
     open: Vec<f32>,
+    /// The goal's joint angles with the squeeze (scratch).
+    squeezed: Vec<f32>,
 }
 
 impl ScriptedGrasp {
@@ -38,12 +44,14 @@ impl ScriptedGrasp {
             approach_steps: 40,
             close_steps: 50,
             lift_command: (LIFT_PER_STEP / params.sim.root_translation_step).min(1.0),
+            squeeze: 0.0,
             translation_step: params.sim.root_translation_step,
             rotation_step: params.sim.root_rotation_step,
             lift_height: params.lift_height,
             finger_actions: params.finger_actions.clone(),
             start_z: vec![0.0; envs],
             open: vec![0.0; hand.model.dof()],
+            squeezed: vec![0.0; hand.model.dof()],
         }
     }
 
@@ -87,7 +95,11 @@ impl ScriptedGrasp {
         out[..6].copy_from_slice(&root);
         // A mapping with a reach opens and closes the hand by itself as the root comes in.
         if closing || self.finger_actions.reaches() {
-            self.finger_actions.hold(hand, goal_joints, &mut out[6..]);
+            self.squeezed.copy_from_slice(goal_joints);
+            for (&j, sign) in hand.actuation.finger_joints().iter().zip(&hand.flexion) {
+                self.squeezed[j] += self.squeeze * sign;
+            }
+            self.finger_actions.hold(hand, &self.squeezed, &mut out[6..]);
         } else {
             let root_to_goal = (goal_pos - root_pos).norm();
             self.finger_actions.actions(hand, &self.open, goal_joints, root_to_goal, &mut out[6..]);

@@ -8,7 +8,7 @@ use unidex_common::env::{EpisodeStats, RewardTerms};
 use unidex_common::sim::SimState;
 
 use super::curriculum::Frontier;
-use super::grasp_env::{EnvCounters, EpisodeOrigin, GraspEnv, StepOutcome};
+use super::grasp_env::{EnvCounters, EpisodeOrigin, GraspEnv, PlacedGoal, StepOutcome};
 use super::object_pool::ObjectPool;
 use super::{EnvError, EnvParams, HandSetup};
 
@@ -164,6 +164,20 @@ impl VecEnv {
             }
             tracing::info!(frontier_m = limit, "start curriculum: the frontier moved out");
         }
+    }
+
+    /// Draw every episode from `goals` from now on (see [`GraspEnv::set_placed_goals`]): every
+    /// environment starts a new episode at once.
+    pub fn set_placed_goals(&mut self, goals: Arc<[PlacedGoal]>) -> Result<(), EnvError> {
+        let o_len = self.hand.layout.len();
+        self.envs.par_iter_mut().zip(self.observations.par_chunks_mut(o_len.max(1))).try_for_each(
+            |(env, obs)| {
+                env.set_placed_goals(Some(Arc::clone(&goals)))?;
+                env.reset()?;
+                env.observe(obs);
+                Ok::<_, EnvError>(())
+            },
+        )
     }
 
     /// The start curriculum's frontier (m), if the task has one.

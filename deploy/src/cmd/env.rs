@@ -7,17 +7,19 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_actor::act::{self, FeatureCache};
-use unidex_actor::env::{EnvParams, HandSetup, ObjectPool, ScriptedGrasp, VecEnv};
+use unidex_actor::env::{Approach, EnvParams, HandSetup, ObjectPool, PlacedGoal, ScriptedGrasp, VecEnv};
 use unidex_actor::record::{EnvRecorder, env_setup};
-use unidex_common::env::EpisodeStats;
+use unidex_common::env::{EpisodeStats, Goal};
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
 use unidex_common::policy::layout::normal;
 use unidex_common::policy::{ActorCritic, PpoConfig};
 use unidex_learner::checkpoint::Checkpoint;
+use unidex_proposer::synth::dataset::{DatasetManifest, ObjectGrasps};
 
 /// `unidex env ...`
 #[derive(Subcommand)]
@@ -63,6 +65,14 @@ pub struct RolloutArgs {
     /// Environments stepped in parallel.
     #[arg(long, default_value_t = 2)]
     envs: usize,
+    /// With `--policy replay-goal`: a `unidex synth` dataset directory; its valid grasps of the
+    /// selected objects are the episodes' goals.
+    #[arg(long, required_if_eq("policy", "replay-goal"))]
+    goals: Option<PathBuf>,
+    /// With `--policy replay-goal`: how far past the goal the flexion joints are driven while
+    /// the hand closes and lifts (rad): a synthesised grasp only touches.
+    #[arg(long, default_value_t = 0.3)]
+    squeeze: f32,
     /// Gaussian noise of this standard deviation added to every action before the
     /// environment clips it to [−1, 1]: how much of a learner's exploration noise the
     /// policy's grasp survives.
@@ -87,6 +97,12 @@ pub enum PolicyKind {
     Scripted,
     /// A trained teacher from `--checkpoint`.
     Checkpoint,
+    /// A synthesis dataset's valid grasps (`--goals`), executed as the scripted policy does:
+    /// each episode's object dropped in its grasp's resting orientation at a random yaw (the
+    /// goal turns with it), the hand 10 cm out from the goal along the line from the object's
+    /// centre (`approach` = `outward`), approach, close past the goal joints (`--squeeze`),
+    /// lift. The physics' proof for a dataset, and what a policy can learn at best.
+    ReplayGoal,
 }
 
 /// Which objects go on the table, and how the environments run.
@@ -261,8 +277,24 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
     if let Some(t) = &teacher {
         params.obs = t.config.net.observation(&params.obs);
     }
+    if policy == PolicyKind::ReplayGoal {
+        params.approach = Approach::Outward;
+        anyhow::ensure!(
+            args.record.is_none(),
+            "--record does not go with --policy replay-goal: a recording does not carry the dataset's goals"
+        );
+    }
     let (hand, pool) = setup(envs, objects, &params)?;
     let mut env = VecEnv::new(envs, Arc::clone(&hand), Arc::clone(&pool), params.clone())?;
+    match (&args.goals, policy) {
+        (Some(dir), PolicyKind::ReplayGoal) => {
+            let goals = placed_goals(dir, &pool, &hand)?;
+            tracing::info!(goals = goals.len(), dir = %dir.display(), "goals from the dataset");
+            env.set_placed_goals(goals.into())?;
+        }
+        (Some(_), _) => anyhow::bail!("--goals goes with --policy replay-goal"),
+        (None, _) => {}
+    }
     let mut recorder = match &args.record {
         Some(path) => {
             let setup = env_setup(&params, objects.manifest(), &pool);
@@ -273,6 +305,9 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
     let a_len = hand.action_len();
     let o_len = hand.layout.len();
     let mut scripted = ScriptedGrasp::new(&hand, &params, envs);
+    if policy == PolicyKind::ReplayGoal {
+        scripted.squeeze = args.squeeze;
+    }
     let mut acting = teacher.map(|t| t.acting(&hand)).transpose()?;
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed);
     let mut actions = vec![0.0f32; envs * a_len];
@@ -289,7 +324,7 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
             let row = &mut actions[i * a_len..(i + 1) * a_len];
             match policy {
                 PolicyKind::Random => row.iter_mut().for_each(|a| *a = rng.random_range(-1.0..1.0)),
-                PolicyKind::Scripted => {
+                PolicyKind::Scripted | PolicyKind::ReplayGoal => {
                     let step = env.env(i).episode_step();
                     scripted.act(i, step, &env.observations()[i * o_len..(i + 1) * o_len], &hand, row);
                 }
@@ -319,7 +354,9 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
     let mean = |f: &dyn Fn(&EpisodeStats) -> f32| done.iter().map(f).sum::<f32>() / n;
     let counters = env.counters();
     let summary = json!({
-        "policy": format!("{policy:?}").to_lowercase(),
+        "policy": policy.to_possible_value().map(|v| v.get_name().to_owned()),
+        "goals": args.goals,
+        "squeeze": (policy == PolicyKind::ReplayGoal).then_some(args.squeeze),
         "checkpoint": args.checkpoint,
         "stochastic": args.stochastic,
         "action_noise": action_noise,
@@ -357,6 +394,44 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The valid grasps of the dataset in `dir` whose objects are in `pool`, as placed goals:
+/// the grasp's root in its object's frame, its joints, the object's resting orientation.
+/// Refuses a dataset of another hand (joint names) and one with no valid grasp of the pool.
+fn placed_goals(dir: &Path, pool: &ObjectPool, hand: &HandSetup) -> anyhow::Result<Vec<PlacedGoal>> {
+    let manifest = DatasetManifest::read(dir)?;
+    let joints: Vec<&str> = hand.model.joints.iter().map(|j| j.name.as_str()).collect();
+    let mut goals = Vec::new();
+    for (index, id) in (0..pool.len()).map(|i| (i, pool.id(i))) {
+        let Some(listed) = manifest.objects.iter().find(|o| o.id == id) else { continue };
+        let file = dir.join(&listed.file);
+        let stored = ObjectGrasps::read(&file)?;
+        anyhow::ensure!(
+            stored.joint_names.iter().map(String::as_str).eq(joints.iter().copied()),
+            "{}: its joints {:?} are not this hand's {joints:?}",
+            file.display(),
+            stored.joint_names
+        );
+        for g in stored.grasps.iter().filter(|g| g.valid) {
+            let [x, y, z, qw, qx, qy, qz] = g.object_pose;
+            let rest = UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz));
+            let object = Isometry3::from_parts(Translation3::new(x, y, z), rest);
+            let [w, i, j, k] = g.rotation;
+            let root = Isometry3::from_parts(
+                Translation3::from(g.translation),
+                UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
+            );
+            let goal = Goal { root_in_object: object.inverse() * root, joints: g.joints.clone() };
+            goals.push(PlacedGoal { object: index, rest, goal });
+        }
+    }
+    anyhow::ensure!(
+        !goals.is_empty(),
+        "{} has no valid grasp of the selected objects (--category, --scale, --manifest)",
+        dir.display()
+    );
+    Ok(goals)
 }
 
 /// A trained teacher as a checkpoint holds it: the preset's configuration and the weights.

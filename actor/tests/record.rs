@@ -13,6 +13,7 @@ use unidex_actor::record::{EnvRecorder, env_setup, goal_at, resimulate};
 use unidex_common::env::{ObsConfig, ObsField};
 use unidex_common::objects::{DecompositionCache, ObjectParams, bundled_set};
 use unidex_common::record::{RecordError, Recorder, Recording, StepRecord, Topic};
+use unidex_common::sim::PHYSICS_VERSION;
 
 /// Records `episodes` short random-action episodes on each of two envs into `path`.
 fn record(path: &Path, episodes: usize) {
@@ -96,6 +97,32 @@ fn a_changed_action_is_named_at_its_step() {
         m.field.starts_with("state.") || m.field.starts_with("reward") || m.field.starts_with("terms"),
         "{m:?}"
     );
+}
+
+/// A recording simulated by another physics version, or by one before versions, is refused
+/// for re-simulation with both versions named.
+#[test]
+fn another_physics_version_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("r.mcap");
+    record(&path, 1);
+    let rec = Recording::open(&path).unwrap();
+    assert_eq!(rec.info().env.as_ref().unwrap().physics_version, Some(PHYSICS_VERSION));
+    for (name, version, said) in [("old.mcap", Some(0), "physics version 0"), ("none.mcap", None, "predates")]
+    {
+        let copy = dir.path().join(name);
+        let mut info = rec.info().clone();
+        info.env.as_mut().unwrap().physics_version = version;
+        let mut out = Recorder::create(&copy, &info).unwrap();
+        for m in rec.messages().unwrap() {
+            let m = m.unwrap();
+            out.write_bytes(Topic::from_name(&m.topic).unwrap(), m.log_time, &m.data).unwrap();
+        }
+        out.finish().unwrap();
+        let err = resimulate(&Recording::open(&copy).unwrap(), None).expect_err("refused").to_string();
+        assert!(err.contains(said) && err.contains(&format!("version {PHYSICS_VERSION}")), "{err}");
+        assert!(err.contains(name), "the file is named: {err}");
+    }
 }
 
 #[test]

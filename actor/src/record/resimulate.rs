@@ -14,6 +14,7 @@ use serde_json::Value;
 use unidex_common::env::Goal;
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, bundled_set};
 use unidex_common::record::{EnvSetup, EpisodeStart, RecordError, Recording, StepRecord, Topic};
+use unidex_common::sim::PHYSICS_VERSION;
 
 use crate::env::{EnvError, EnvParams, EpisodeOrigin, GraspEnv, HandSetup, ObjectPool};
 
@@ -78,6 +79,7 @@ pub fn env_setup(params: &EnvParams, manifest: Option<&Path>, pool: &ObjectPool)
         manifest: manifest.map(|p| p.display().to_string()),
         objects: (0..pool.len()).map(|i| pool.id(i).to_owned()).collect(),
         control_dt: params.sim.control_dt(),
+        physics_version: Some(PHYSICS_VERSION),
     }
 }
 
@@ -89,6 +91,14 @@ pub fn resimulate(rec: &Recording, only: Option<usize>) -> Result<Resimulation, 
     let params: EnvParams = serde_json::from_value(setup.params.clone())
         .map_err(|e| setup_err(format!("its environment parameters do not parse: {e}")))?;
     params.validate()?;
+    if setup.physics_version != Some(PHYSICS_VERSION) {
+        let recorded =
+            setup.physics_version.map_or("none (it predates physics versions)".into(), |v| v.to_string());
+        return Err(setup_err(format!(
+            "it was simulated by physics version {recorded}; this build simulates version {PHYSICS_VERSION}, \
+             so its episodes cannot be re-run bit for bit"
+        )));
+    }
     if setup.hand != "shadow_hand" {
         return Err(setup_err(format!("hand {:?}: only the bundled shadow_hand can be rebuilt", setup.hand)));
     }

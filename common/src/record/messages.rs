@@ -49,6 +49,10 @@ pub struct EnvSetup {
     pub objects: Vec<String>,
     /// Seconds per control step (message times advance by this).
     pub control_dt: f32,
+    /// The [`PHYSICS_VERSION`](crate::sim::PHYSICS_VERSION) that simulated the episodes.
+    /// Absent from recordings made before it was written.
+    #[serde(default)]
+    pub physics_version: Option<u32>,
 }
 
 /// A pose: translation (m) and unit quaternion (w, x, y, z).

@@ -40,6 +40,11 @@ pub use state::SimState;
 pub use tabletop::Tabletop;
 pub use top_down::TopDownGrasp;
 
+/// The version of this physics: bumped whenever the same [`SimParams`], placement and commands
+/// stop giving the same trajectory (a rapier update, a change in how the hand or the object is
+/// built or driven). A recording stores it, and re-simulation refuses another version by name.
+pub const PHYSICS_VERSION: u32 = 1;
+
 // A world is stepped on whichever rayon thread picks it up.
 const _: () = {
     const fn send<T: Send>() {}

@@ -16,7 +16,7 @@
 //! speed, the links touching it with their contact forces, the joints' stretch and the
 //! finger efforts.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::Instant;
 
@@ -106,13 +106,7 @@ fn table(dir: &Path, variants: &[String]) -> Result<()> {
     let stored: Vec<Stored> = files.iter().map(|f| load(f)).collect::<Result<_>>()?;
     let hand = SynthHand::shadow_hand()?;
     let grasps: usize = stored.iter().map(|s| s.grasps.grasps.len()).sum();
-    let scales: Vec<String> = {
-        let mut s: Vec<String> = stored.iter().map(|s| format!("{:.2}", s.grasps.scale)).collect();
-        s.dedup();
-        s.sort();
-        s.dedup();
-        s
-    };
+    let scales: BTreeSet<String> = stored.iter().map(|s| format!("{:.2}", s.grasps.scale)).collect();
     println!("{grasps} grasps of {} objects in {}", stored.len(), dir.display());
     let header: Vec<String> = scales.iter().map(|s| format!("valid / held at {s}")).collect();
     println!("| variant | {} | valid / held | grasps per core-s |", header.join(" | "));

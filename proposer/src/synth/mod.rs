@@ -12,7 +12,7 @@
 //! | [`energy`] | [`Energy`]: eq. 1's six terms, E_hpen and their gradient, [`EnergyWeights`] |
 //! | [`init`] | [`Initializer`]: starting grasps above the object, [`InitParams`] |
 //! | [`anneal`] | [`Annealer`]: RMSProp steps with Metropolis acceptance, [`AnnealParams`] |
-//! | [`validate`] | [`Validator`]: six gravity directions in rapier and the penetration limit |
+//! | [`validate`] | [`Validator`]: the reference's validation in rapier (a press, six gravity runs, still touching), the held figure beside it, [`ValidateParams`] |
 //! | [`synthesizer`] | [`Synthesizer`]: settle → initialise → anneal → validate → Q1 for one object, [`SynthParams`] |
 //! | [`presets`] | the named [`SynthParams`]: `paper` (§A as written) and `enveloping` |
 //! | [`dataset`] | [`ObjectGrasps`]: one `.safetensors` file per object, the directory's manifest |

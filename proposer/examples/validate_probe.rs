@@ -20,9 +20,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
-use serde_json::Value;
+use unidex_common::config::overlay;
 use unidex_common::objects::{DecompositionCache, ObjectParams, PreparedObject, bundled_set};
 use unidex_proposer::synth::dataset::{GraspRecord, ObjectGrasps};
 use unidex_proposer::synth::{
@@ -44,24 +43,12 @@ fn main() -> Result<()> {
     }
 }
 
-/// `ValidateParams::default()` with `json` put over it.
+/// `ValidateParams::default()` with `json` laid over it, field by field (`config::overlay`).
 fn params(json: Option<&str>) -> Result<ValidateParams> {
-    let mut base = serde_json::to_value(ValidateParams::default())?;
-    if let Some(json) = json {
-        merge(&mut base, serde_json::from_str(json)?);
-    }
-    Ok(serde_json::from_value(base)?)
-}
-
-/// `over`'s fields written into `base`, nested objects merged.
-fn merge(base: &mut Value, over: Value) {
-    match (base, over) {
-        (Value::Object(b), Value::Object(o)) => {
-            for (key, value) in o {
-                merge(b.entry(key).or_insert(Value::Null), value);
-            }
-        }
-        (b, o) => *b = o,
+    let defaults = ValidateParams::default();
+    match json {
+        Some(json) => Ok(overlay(&defaults, &serde_json::from_str(json)?)?),
+        None => Ok(defaults),
     }
 }
 
@@ -78,18 +65,10 @@ fn load(file: &Path) -> Result<Stored> {
     Ok(Stored { grasps, prepared })
 }
 
-fn pose(t: [f32; 3], q: [f32; 4]) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(Vector3::from(t).cast::<f64>()),
-        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]).cast::<f64>()),
-    )
-}
-
 /// The scene and hand state of stored grasp `g`.
 fn scene(stored: &Stored, g: &GraspRecord) -> Result<(SceneObject, HandState)> {
-    let [x, y, z, w, i, j, k] = g.object_pose;
-    let object = SceneObject::from_prepared(&stored.prepared, pose([x, y, z], [w, i, j, k]))?;
-    let root = pose(g.translation, g.rotation);
+    let object = SceneObject::from_prepared(&stored.prepared, g.object::<f64>())?;
+    let root = g.root::<f64>();
     let state = HandState {
         translation: root.translation.vector,
         rotation: root.rotation,

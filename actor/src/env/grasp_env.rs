@@ -191,10 +191,8 @@ impl GraspEnv {
     /// the hand away from its goal as [`EnvParams::approach`] says.
     pub fn reset(&mut self) -> Result<(), EnvError> {
         let (rng_word_pos, start_limit) = (self.rng.get_word_pos(), self.start_limit);
-        let placed = match &self.placed_goals {
-            Some(goals) => Some(goals[self.rng.random_range(0..goals.len())].clone()),
-            None => None,
-        };
+        let placed =
+            self.placed_goals.as_ref().map(|goals| goals[self.rng.random_range(0..goals.len())].clone());
         let index = match &placed {
             Some(p) => p.object,
             None => self.rng.random_range(0..self.pool.len()),

@@ -7,7 +7,6 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
@@ -414,16 +413,9 @@ fn placed_goals(dir: &Path, pool: &ObjectPool, hand: &HandSetup) -> anyhow::Resu
             stored.joint_names
         );
         for g in stored.grasps.iter().filter(|g| g.valid) {
-            let [x, y, z, qw, qx, qy, qz] = g.object_pose;
-            let rest = UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz));
-            let object = Isometry3::from_parts(Translation3::new(x, y, z), rest);
-            let [w, i, j, k] = g.rotation;
-            let root = Isometry3::from_parts(
-                Translation3::from(g.translation),
-                UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
-            );
-            let goal = Goal { root_in_object: object.inverse() * root, joints: g.joints.clone() };
-            goals.push(PlacedGoal { object: index, rest, goal });
+            let object = g.object::<f32>();
+            let goal = Goal { root_in_object: object.inverse() * g.root::<f32>(), joints: g.joints.clone() };
+            goals.push(PlacedGoal { object: index, rest: object.rotation, goal });
         }
     }
     anyhow::ensure!(

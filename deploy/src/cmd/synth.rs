@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use serde_json::{Value, json};
 use unidex_actor::env::ObjectPool;
 use unidex_common::metrics::{joint_std, rotation_std, translation_std};
@@ -292,22 +292,8 @@ fn diversity(outcomes: &[ObjectOutcome]) -> Value {
         if valid.len() < 2 {
             continue;
         }
-        let in_object: Vec<Isometry3<f64>> = valid
-            .iter()
-            .map(|g| {
-                let [x, y, z, qw, qx, qy, qz] = g.object_pose.map(f64::from);
-                let object = Isometry3::from_parts(
-                    Translation3::new(x, y, z),
-                    UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)),
-                );
-                let [w, i, j, k] = g.rotation.map(f64::from);
-                let root = Isometry3::from_parts(
-                    Translation3::from(g.translation.map(f64::from)),
-                    UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
-                );
-                object.inverse() * root
-            })
-            .collect();
+        let in_object: Vec<Isometry3<f64>> =
+            valid.iter().map(|g| g.object::<f64>().inverse() * g.root::<f64>()).collect();
         let rotations: Vec<_> = in_object.iter().map(|p| p.rotation.to_rotation_matrix()).collect();
         let translations: Vec<_> = in_object.iter().map(|p| p.translation.vector).collect();
         let joints: Vec<Vec<f64>> =

@@ -30,6 +30,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use nalgebra::{Isometry3, Quaternion, RealField, Translation3, UnitQuaternion};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 
@@ -91,6 +92,31 @@ pub struct GraspRecord {
     pub displacement: [f32; 6],
     /// Final unweighted energy terms, in [`EnergyTerms::NAMES`](crate::synth::EnergyTerms::NAMES) order.
     pub energy: [f32; TERM_COUNT],
+}
+
+impl GraspRecord {
+    /// The hand root's pose in the world (the table frame), in `f32` or `f64`.
+    #[must_use]
+    pub fn root<T: RealField + Copy + From<f32>>(&self) -> Isometry3<T> {
+        pose(self.translation, self.rotation)
+    }
+
+    /// The object's pose in the world (the table frame), in `f32` or `f64`.
+    #[must_use]
+    pub fn object<T: RealField + Copy + From<f32>>(&self) -> Isometry3<T> {
+        let [x, y, z, w, i, j, k] = self.object_pose;
+        pose([x, y, z], [w, i, j, k])
+    }
+}
+
+/// The isometry of a stored translation and quaternion `[w, x, y, z]`, converted to `T` before
+/// the quaternion is normalised.
+fn pose<T: RealField + Copy + From<f32>>(t: [f32; 3], q: [f32; 4]) -> Isometry3<T> {
+    let c = T::from;
+    Isometry3::from_parts(
+        Translation3::new(c(t[0]), c(t[1]), c(t[2])),
+        UnitQuaternion::from_quaternion(Quaternion::new(c(q[0]), c(q[1]), c(q[2]), c(q[3]))),
+    )
 }
 
 /// The grasps of one object instance: the content of one file.

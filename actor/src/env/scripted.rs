@@ -2,6 +2,8 @@
 //! angles, lift the object to its target. It reads only the observation (canonical frame) and
 //! the episode step, as a learned policy would; with the default goal (the top-down squeeze of
 //! [`unidex_common::sim::TopDownGrasp`]) it is the proof that the physics can grasp.
+//! [`ScriptedGrasp::replay`] executes a synthesised grasp the same way, with the care a grasp
+//! at contact needs (`BENCHMARKS.md`, "Executing the dataset").
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use unidex_common::env::ObsField;
@@ -25,12 +27,28 @@ pub struct ScriptedGrasp {
     /// along [`HandSetup::flexion`]). Default 0: the default goal has its squeeze built in; a
     /// synthesised grasp only touches, and its fingers must press to hold.
     pub squeeze: f32,
+    /// Whether the approach and close aim at the goal as it lay at the first step. Default
+    /// false: the goal moves with the object. A hand that chases a goal on an object it has
+    /// nudged pushes the object on along the table.
+    pub fixed_goal: bool,
+    /// Within this distance of the goal (m) ...
+    pub slow_within: f32,
+    /// ... the root moves at most this command (in [0, 1], of `root_translation_step` per
+    /// step). Default 1: full speed to the end. At 0.6 m/s the palm strikes the object it
+    /// arrives at.
+    pub slow_command: f32,
+    /// Steps over which the finger targets go from the open hand to the squeezed goal once
+    /// closing starts. Default 0: at once. Fingers that arrive one after another push an
+    /// object they do not yet hold.
+    pub close_ramp_steps: u32,
     translation_step: f32,
     rotation_step: f32,
     lift_height: f32,
     finger_actions: FingerActions,
     /// Per env: the object's height at the first step (its target is `lift_height` above).
     start_z: Vec<f32>,
+    /// Per env: the goal root position and orientation in the world at the first step.
+    first_goal: Vec<(Vector3<f32>, UnitQuaternion<f32>)>,
     /// Joint angles of the open hand (all zero).
     open: Vec<f32>,
     /// The goal's joint angles with the squeeze (scratch).
@@ -45,13 +63,33 @@ impl ScriptedGrasp {
             close_steps: 50,
             lift_command: (LIFT_PER_STEP / params.sim.root_translation_step).min(1.0),
             squeeze: 0.0,
+            fixed_goal: false,
+            slow_within: 0.0,
+            slow_command: 1.0,
+            close_ramp_steps: 0,
             translation_step: params.sim.root_translation_step,
             rotation_step: params.sim.root_rotation_step,
             lift_height: params.lift_height,
             finger_actions: params.finger_actions.clone(),
             start_z: vec![0.0; envs],
+            first_goal: vec![(Vector3::zeros(), UnitQuaternion::identity()); envs],
             open: vec![0.0; hand.model.dof()],
             squeezed: vec![0.0; hand.model.dof()],
+        }
+    }
+
+    /// The script that executes a dataset grasp (one at contact, from `unidex synth`): the
+    /// goal fixed where it lay, the last 3 cm at 0.1 of full speed, the fingers closed over 30
+    /// steps and squeezed `squeeze` rad past the goal (`BENCHMARKS.md`, "Executing the
+    /// dataset", measures each).
+    pub fn replay(hand: &HandSetup, params: &EnvParams, envs: usize, squeeze: f32) -> Self {
+        Self {
+            squeeze,
+            fixed_goal: true,
+            slow_within: 0.03,
+            slow_command: 0.1,
+            close_ramp_steps: 30,
+            ..Self::new(hand, params, envs)
         }
     }
 
@@ -72,8 +110,14 @@ impl ScriptedGrasp {
         let object_rot = UnitQuaternion::from_quaternion(Quaternion::new(o[0], o[1], o[2], o[3]));
         let root_pos = vector(ObsField::RootPos);
         let root_rot = rotation(ObsField::RootRot);
-        let goal_pos = object_rot * vector(ObsField::GoalRootPos) + object_pos;
-        let goal_rot = object_rot * rotation(ObsField::GoalRootRot);
+        let mut goal_pos = object_rot * vector(ObsField::GoalRootPos) + object_pos;
+        let mut goal_rot = object_rot * rotation(ObsField::GoalRootRot);
+        if step == 0 {
+            self.first_goal[env] = (goal_pos, goal_rot);
+        }
+        if self.fixed_goal {
+            (goal_pos, goal_rot) = self.first_goal[env];
+        }
         let goal_joints = read(ObsField::GoalJoints);
 
         // While closing the root holds still: the goal lives in the object frame, and chasing
@@ -86,7 +130,12 @@ impl ScriptedGrasp {
             let missing = self.lift_height - (object_pos.z - self.start_z[env]);
             root[2] = (missing / self.translation_step).clamp(0.0, self.lift_command);
         } else if !closing {
-            let dt = (goal_pos - root_pos) / self.translation_step;
+            let mut dt = (goal_pos - root_pos) / self.translation_step;
+            let limit =
+                if dt.norm() * self.translation_step < self.slow_within { self.slow_command } else { 1.0 };
+            if dt.norm() > limit {
+                dt *= limit / dt.norm();
+            }
             let dr = (goal_rot * root_rot.inverse()).scaled_axis() / self.rotation_step;
             for (o, v) in root.iter_mut().zip(dt.iter().chain(dr.iter())) {
                 *o = v.clamp(-1.0, 1.0);
@@ -95,14 +144,94 @@ impl ScriptedGrasp {
         out[..6].copy_from_slice(&root);
         // A mapping with a reach opens and closes the hand by itself as the root comes in.
         if closing || self.finger_actions.reaches() {
-            self.squeezed.copy_from_slice(goal_joints);
+            // The fraction of the way from the open hand to the squeezed goal.
+            let closed = match self.close_ramp_steps {
+                0 => 1.0,
+                n => ((step.saturating_sub(self.approach_steps) + 1) as f32 / n as f32).min(1.0),
+            };
+            for (o, g) in self.squeezed.iter_mut().zip(goal_joints) {
+                *o = closed * g;
+            }
             for (&j, sign) in hand.actuation.finger_joints().iter().zip(&hand.flexion) {
-                self.squeezed[j] += self.squeeze * sign;
+                self.squeezed[j] += closed * self.squeeze * sign;
             }
             self.finger_actions.hold(hand, &self.squeezed, &mut out[6..]);
         } else {
             let root_to_goal = (goal_pos - root_pos).norm();
             self.finger_actions.actions(hand, &self.open, goal_joints, root_to_goal, &mut out[6..]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+    use unidex_common::env::{ObsConfig, ObsField};
+
+    use super::*;
+
+    /// An observation with the object at `object`, the root at `root` (identity rotations),
+    /// the goal root 5 cm along x from the object and every goal joint at `goal`.
+    fn observation(hand: &HandSetup, object: Vector3<f32>, root: Vector3<f32>, goal: f32) -> Vec<f32> {
+        let mut obs = vec![0.0; hand.layout.len()];
+        let mut put = |field: ObsField, values: &[f32]| obs[hand.layout.range(field)].copy_from_slice(values);
+        let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        put(ObsField::ObjectPos, object.as_slice());
+        put(ObsField::ObjectRot, &[1.0, 0.0, 0.0, 0.0]);
+        put(ObsField::RootPos, root.as_slice());
+        put(ObsField::RootRot, &identity);
+        put(ObsField::GoalRootPos, &[0.05, 0.0, 0.0]);
+        put(ObsField::GoalRootRot, &identity);
+        put(ObsField::GoalJoints, &vec![goal; hand.model.dof()]);
+        obs
+    }
+
+    #[test]
+    fn the_replay_script_keeps_its_first_goal_slows_near_it_and_closes_over_its_ramp() {
+        let hand = HandSetup::shadow_hand(&ObsConfig::default()).unwrap();
+        let params = EnvParams::default();
+        let mut replay = ScriptedGrasp::replay(&hand, &params, 1, 0.5);
+        let mut chase = ScriptedGrasp::new(&hand, &params, 1);
+        let mut action = vec![0.0; hand.action_len()];
+        let object = Vector3::new(0.0, 0.0, 0.03);
+        let goal = object + Vector3::new(0.05, 0.0, 0.0);
+
+        // Far out: full speed toward the goal.
+        let obs = observation(&hand, object, goal + Vector3::new(0.1, 0.0, 0.0), 0.8);
+        replay.act(0, 0, &obs, &hand, &mut action);
+        assert!((action[0] + 1.0).abs() < 1e-6 && action[1].abs() < 1e-6, "{:?}", &action[..6]);
+        chase.act(0, 0, &obs, &hand, &mut action);
+
+        // 2 cm out, the object nudged 4 cm along y: the replay aims where the goal was, at a
+        // tenth of full speed; the default script follows the object.
+        let nudged = observation(
+            &hand,
+            object + Vector3::new(0.0, 0.04, 0.0),
+            goal + Vector3::new(0.02, 0.0, 0.0),
+            0.8,
+        );
+        replay.act(0, 1, &nudged, &hand, &mut action);
+        let command = Vector3::new(action[0], action[1], action[2]);
+        assert!(
+            (command.norm() - 0.1).abs() < 1e-5 && command.x < 0.0 && action[1].abs() < 1e-6,
+            "{command}"
+        );
+        chase.act(0, 1, &nudged, &hand, &mut action);
+        assert!(action[1] > 0.5, "the default script chases the object: {:?}", &action[..6]);
+
+        // Closing: a thirtieth of the way to the squeezed goal at the first closing step, all
+        // of it from the thirtieth on.
+        let at_goal = observation(&hand, object, goal, 0.8);
+        let mut targets = vec![0.0; hand.actuation.finger_count()];
+        for (k, fraction) in [(0, 1.0 / 30.0), (29, 1.0), (40, 1.0)] {
+            replay.act(0, replay.approach_steps + k, &at_goal, &hand, &mut action);
+            hand.finger_targets(&action[6..], &mut targets);
+            for (i, (&t, &flex)) in targets.iter().zip(&hand.flexion).enumerate() {
+                let (lo, hi) = hand.finger_ranges[i];
+                let expected = (fraction * (0.8 + 0.5 * flex)).clamp(lo, hi);
+                assert!((t - expected).abs() < 1e-4, "step {k}, actuator {i}: {t} vs {expected}");
+            }
+            assert!(action[..6].iter().all(|&a| a == 0.0), "the root holds still while closing");
         }
     }
 }

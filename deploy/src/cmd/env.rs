@@ -69,8 +69,10 @@ pub struct RolloutArgs {
     #[arg(long, required_if_eq("policy", "replay-goal"))]
     goals: Option<PathBuf>,
     /// With `--policy replay-goal`: how far past the goal the flexion joints are driven while
-    /// the hand closes and lifts (rad): a synthesised grasp only touches.
-    #[arg(long, default_value_t = 0.3)]
+    /// the hand closes and lifts (rad; the target stops at the joint's range): a synthesised
+    /// grasp only touches. At the default finger kp (1 N·m/rad) 1 rad asks each flexion
+    /// motor for its effort limit.
+    #[arg(long, default_value_t = 1.0)]
     squeeze: f32,
     /// Gaussian noise of this standard deviation added to every action before the
     /// environment clips it to [−1, 1]: how much of a learner's exploration noise the
@@ -303,10 +305,10 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
     };
     let a_len = hand.action_len();
     let o_len = hand.layout.len();
-    let mut scripted = ScriptedGrasp::new(&hand, &params, envs);
-    if policy == PolicyKind::ReplayGoal {
-        scripted.squeeze = args.squeeze;
-    }
+    let mut scripted = match policy {
+        PolicyKind::ReplayGoal => ScriptedGrasp::replay(&hand, &params, envs, args.squeeze),
+        _ => ScriptedGrasp::new(&hand, &params, envs),
+    };
     let mut acting = teacher.map(|t| t.acting(&hand)).transpose()?;
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed);
     let mut actions = vec![0.0f32; envs * a_len];

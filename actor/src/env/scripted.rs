@@ -3,7 +3,8 @@
 //! the episode step, as a learned policy would; with the default goal (the top-down squeeze of
 //! [`unidex_common::sim::TopDownGrasp`]) it is the proof that the physics can grasp.
 //! [`ScriptedGrasp::replay`] executes a synthesised grasp the same way, with the care a grasp
-//! at contact needs (`BENCHMARKS.md`, "Executing the dataset").
+//! at contact needs (`BENCHMARKS.md`, "Executing the dataset with a script that does not
+//! strike its object").
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use unidex_common::env::ObsField;
@@ -81,7 +82,7 @@ impl ScriptedGrasp {
     /// The script that executes a dataset grasp (one at contact, from `unidex synth`): the
     /// goal fixed where it lay, the last 3 cm at 0.1 of full speed, the fingers closed over 30
     /// steps and squeezed `squeeze` rad past the goal (`BENCHMARKS.md`, "Executing the
-    /// dataset", measures each).
+    /// dataset with a script that does not strike its object", measures each).
     pub fn replay(hand: &HandSetup, params: &EnvParams, envs: usize, squeeze: f32) -> Self {
         Self {
             squeeze,

@@ -392,6 +392,9 @@ fn replay_goal_executes_a_datasets_valid_grasps() {
     assert_eq!((v["episodes"].as_u64(), v["policy"].as_str()), (Some(2), Some("replay-goal")), "{v}");
     assert!((0.0..=1.0).contains(&v["success_rate"].as_f64().unwrap()), "{v}");
     assert!(v["max_joint_separation_m"].as_f64().unwrap() > 0.0, "{v}");
+    let per_object = v["per_object"].as_object().unwrap();
+    let played: u64 = per_object.values().map(|o| o["episodes"].as_u64().unwrap()).sum();
+    assert!(per_object.keys().all(|id| id.starts_with("box-")) && played == 2, "{v}");
     let said = failure(&[&rollout[..], &["--category", "cylinder"]].concat());
     assert!(said.contains("has no valid grasp"), "{said}");
     let said = failure(&["env", "rollout", "--policy", "scripted", "--goals", goals, "--episodes", "1"]);

@@ -308,6 +308,7 @@ impl GraspEnv {
             stats: EpisodeStats {
                 started_at_goal: at_goal,
                 start_clearance: clearance,
+                object_index: u32::try_from(index).unwrap_or(u32::MAX),
                 ..EpisodeStats::default()
             },
             prev_action: hold,

@@ -38,6 +38,10 @@ pub struct EpisodeStats {
     /// recordings made before it was written: 0.
     #[serde(default)]
     pub max_limit_excess: f32,
+    /// The object's index in the environment's object pool (`ObjectPool` order). Absent from
+    /// recordings made before it was written: 0.
+    #[serde(default)]
+    pub object_index: u32,
 }
 
 impl EpisodeStats {

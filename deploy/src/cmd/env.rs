@@ -372,6 +372,7 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         // went past its limits.
         "max_joint_separation_m": done.iter().map(|e| e.max_joint_separation).fold(0.0, f32::max),
         "max_limit_excess_rad": done.iter().map(|e| e.max_limit_excess).fold(0.0, f32::max),
+        "per_object": per_object(&done, &pool),
         "sim_failures": counters.sim_failures,
         "non_finite_actions": counters.non_finite_actions,
         "clamped_actions": counters.clamped_actions,
@@ -395,6 +396,22 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Episodes and success rate of each object the episodes were played on, by object id.
+fn per_object(done: &[EpisodeStats], pool: &ObjectPool) -> serde_json::Value {
+    let mut by_object: std::collections::BTreeMap<&str, (u32, u32)> = std::collections::BTreeMap::new();
+    for e in done {
+        let slot = by_object.entry(pool.id(e.object_index as usize)).or_default();
+        *slot = (slot.0 + 1, slot.1 + u32::from(e.success));
+    }
+    by_object
+        .into_iter()
+        .map(|(id, (n, wins))| {
+            (id.to_owned(), json!({"episodes": n, "success_rate": f64::from(wins) / f64::from(n)}))
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into()
 }
 
 /// The valid grasps of the dataset in `dir` whose objects are in `pool`, as placed goals:

@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unidex_common::env::{EpisodeStats, Goal, ObsField, RewardInputs, RewardTerms, reward_terms};
 use unidex_common::objects::PreparedObject;
-use unidex_common::sim::{SimError, SimState, Tabletop, TopDownGrasp, drop_and_settle, uniform_rotation};
+use unidex_common::sim::{SimState, Tabletop, TopDownGrasp, drop_and_settle, uniform_rotation};
 
 use super::canonical::YawFrame;
 use super::object_pool::ObjectPool;
@@ -363,9 +363,9 @@ impl GraspEnv {
         let object = self.episode.object.as_deref().ok_or(EnvError::NotReset)?;
         let failed = match world.step(&root, &self.scratch.fingers) {
             Ok(()) => false,
-            Err(SimError::NonFiniteState { bodies }) => {
+            Err(e) if e.is_step_failure() => {
                 self.counters.sim_failures += 1;
-                tracing::warn!(bodies, object = %object.id, "physics went non-finite; rolled back, ending the episode");
+                tracing::warn!(object = %object.id, error = %e, "the physics failed; ending the episode");
                 true
             }
             Err(e) => {

@@ -62,4 +62,22 @@ pub enum SimError {
         /// How many rigid bodies were found non-finite.
         bodies: usize,
     },
+    /// rapier panicked inside a physics step (seen with the `multibody` joint model: a clamp of
+    /// NaN in a joint motor). The world's caches may be half updated, so it refuses every
+    /// later step; the episode should be ended and a new world built.
+    #[error("the physics engine panicked during a step ({message}); this world steps no more")]
+    EnginePanic {
+        /// The panic's message, or what is known of it.
+        message: String,
+    },
+}
+
+impl SimError {
+    /// Whether the world failed while stepping ([`SimError::NonFiniteState`],
+    /// [`SimError::EnginePanic`]): the episode or run ends there, a new world carries on; every
+    /// other variant is a caller's mistake.
+    #[must_use]
+    pub fn is_step_failure(&self) -> bool {
+        matches!(self, Self::NonFiniteState { .. } | Self::EnginePanic { .. })
+    }
 }

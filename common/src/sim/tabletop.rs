@@ -56,6 +56,8 @@ pub struct Tabletop {
     current: SimState,
     /// Where the next state is read before it is known to be finite.
     next: SimState,
+    /// The message of the engine panic that ended this world, if one did.
+    panicked: Option<String>,
 }
 
 impl Tabletop {
@@ -90,7 +92,16 @@ impl Tabletop {
         let dof = sim_hand.dof();
         let current = SimState { joints: vec![0.0; dof], joint_vel: vec![0.0; dof], ..SimState::default() };
         let next = current.clone();
-        let mut out = Self { world, hand: sim_hand, drive, object, params: params.clone(), current, next };
+        let mut out = Self {
+            world,
+            hand: sim_hand,
+            drive,
+            object,
+            params: params.clone(),
+            current,
+            next,
+            panicked: None,
+        };
         out.refresh_state();
         Ok(out)
     }
@@ -204,10 +215,23 @@ impl Tabletop {
         self.checked_refresh()
     }
 
-    /// One physics step with the anchor moving to `anchor`; a non-finite world is rolled back.
+    /// One physics step with the anchor moving to `anchor`; a non-finite world is rolled back,
+    /// and a panic inside rapier is caught and ends the world ([`SimError::EnginePanic`]).
     fn physics_step(&mut self, anchor: &Isometry3<f32>) -> Result<(), SimError> {
+        if let Some(message) = &self.panicked {
+            return Err(SimError::EnginePanic { message: message.clone() });
+        }
         self.hand.move_anchor(&mut self.world, anchor);
-        self.world.step();
+        let world = &mut self.world;
+        if let Err(payload) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| world.step())) {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "no message".to_owned());
+            self.panicked = Some(message.clone());
+            return Err(SimError::EnginePanic { message });
+        }
         let quarantined = self.world.physics_pipeline.quarantine().bodies().len();
         if quarantined > 0 {
             return Err(self.roll_back(quarantined));
@@ -350,7 +374,7 @@ mod tests {
     use crate::hand::HandModel;
     use crate::objects::Mesh;
     use nalgebra::{Isometry3, Point3};
-    use rapier3d::prelude::{RigidBodyVelocity, Vector};
+    use rapier3d::prelude::{JointAxis, RigidBodyVelocity, Vector};
 
     use super::*;
 
@@ -387,5 +411,43 @@ mod tests {
         world.step(&[0.0; 6], &[0.0; 18]).unwrap();
         world.state(&mut after);
         assert!(after.is_finite());
+    }
+
+    #[test]
+    fn a_panic_inside_rapier_ends_the_world_with_an_error_not_the_process() {
+        let corners: Vec<_> = (0..8)
+            .map(|i| {
+                Point3::new([-0.03, 0.03][i & 1], [-0.03, 0.03][(i >> 1) & 1], [-0.03, 0.03][(i >> 2) & 1])
+            })
+            .collect();
+        let model = HandModel::shadow_hand();
+        let params = SimParams { joint_model: crate::sim::JointModel::Multibody, ..SimParams::default() };
+        let mut world = Tabletop::new(&model, &[Mesh::hull_of(&corners).unwrap()], &params).unwrap();
+        world
+            .place(
+                &Isometry3::translation(0.0, 0.0, 0.03),
+                &Isometry3::translation(0.0, 0.0, 0.3),
+                &[0.0; 22],
+            )
+            .unwrap();
+        world.step(&[0.0; 6], &[0.0; 18]).unwrap();
+        let mut before = SimState::default();
+        world.state(&mut before);
+        // An inverted range on a multibody joint with a motor: rapier clamps the motor's
+        // target velocity between the two and panics.
+        let handle = world.world.multibody_joints.iter().map(|(h, ..)| h).next().unwrap();
+        let (mb, id) = world.world.multibody_joints.get_mut(handle).unwrap();
+        let joint = &mut mb.link_mut(id).unwrap().joint.data;
+        joint.limits[JointAxis::AngX as usize].min = 1.0;
+        joint.limits[JointAxis::AngX as usize].max = -1.0;
+        joint.limit_axes.set(JointAxis::AngX.into(), true);
+        let err = world.step(&[0.0; 6], &[0.0; 18]).unwrap_err();
+        assert!(matches!(err, SimError::EnginePanic { .. }), "{err}");
+        // The world refuses to step again and keeps the last good state to read.
+        let again = world.step(&[0.0; 6], &[0.0; 18]).unwrap_err();
+        assert!(matches!(again, SimError::EnginePanic { .. }), "{again}");
+        let mut after = SimState::default();
+        world.state(&mut after);
+        assert_eq!(after.object.translation, before.object.translation);
     }
 }

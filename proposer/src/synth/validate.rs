@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use unidex_common::hand::HandSdf;
 use unidex_common::metrics::{object_penetration, table_penetration};
 use unidex_common::objects::Mesh;
-use unidex_common::sim::{SimError, SimParams, SimState, Tabletop};
+use unidex_common::sim::{SimParams, SimState, Tabletop};
 
 use crate::error::ProposerError;
 use crate::synth::chain::LinkForces;
@@ -333,7 +333,7 @@ impl<'a> Validator<'a> {
             match world.step(&[0.0; 6], &fingers) {
                 Ok(()) => world.state(&mut state),
                 // A blown-up world is a grasp that failed, not a failed run.
-                Err(SimError::NonFiniteState { .. }) => {
+                Err(e) if e.is_step_failure() => {
                     return Ok(GravityRun { touching: false, displacement: f32::INFINITY });
                 }
                 Err(e) => return Err(e.into()),

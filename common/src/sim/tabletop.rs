@@ -378,16 +378,16 @@ mod tests {
 
     use super::*;
 
-    #[test]
-    fn a_world_gone_non_finite_is_rolled_back_and_reported() {
+    /// A 6 cm cube resting on the table, the open hand 30 cm up, one control step taken; and
+    /// the state after it.
+    fn cube_world(params: &SimParams) -> (Tabletop, SimState) {
         let corners: Vec<_> = (0..8)
             .map(|i| {
                 Point3::new([-0.03, 0.03][i & 1], [-0.03, 0.03][(i >> 1) & 1], [-0.03, 0.03][(i >> 2) & 1])
             })
             .collect();
         let model = HandModel::shadow_hand();
-        let mut world =
-            Tabletop::new(&model, &[Mesh::hull_of(&corners).unwrap()], &SimParams::default()).unwrap();
+        let mut world = Tabletop::new(&model, &[Mesh::hull_of(&corners).unwrap()], params).unwrap();
         world
             .place(
                 &Isometry3::translation(0.0, 0.0, 0.03),
@@ -396,8 +396,14 @@ mod tests {
             )
             .unwrap();
         world.step(&[0.0; 6], &[0.0; 18]).unwrap();
-        let mut before = SimState::default();
-        world.state(&mut before);
+        let mut state = SimState::default();
+        world.state(&mut state);
+        (world, state)
+    }
+
+    #[test]
+    fn a_world_gone_non_finite_is_rolled_back_and_reported() {
+        let (mut world, before) = cube_world(&SimParams::default());
         // Corrupt the object the only way a world can go bad: from inside the solver.
         let nan = RigidBodyVelocity { linvel: Vector::splat(f32::NAN), angvel: Vector::ZERO };
         world.world.bodies[world.object].set_vels(nan, true);
@@ -415,24 +421,8 @@ mod tests {
 
     #[test]
     fn a_panic_inside_rapier_ends_the_world_with_an_error_not_the_process() {
-        let corners: Vec<_> = (0..8)
-            .map(|i| {
-                Point3::new([-0.03, 0.03][i & 1], [-0.03, 0.03][(i >> 1) & 1], [-0.03, 0.03][(i >> 2) & 1])
-            })
-            .collect();
-        let model = HandModel::shadow_hand();
         let params = SimParams { joint_model: crate::sim::JointModel::Multibody, ..SimParams::default() };
-        let mut world = Tabletop::new(&model, &[Mesh::hull_of(&corners).unwrap()], &params).unwrap();
-        world
-            .place(
-                &Isometry3::translation(0.0, 0.0, 0.03),
-                &Isometry3::translation(0.0, 0.0, 0.3),
-                &[0.0; 22],
-            )
-            .unwrap();
-        world.step(&[0.0; 6], &[0.0; 18]).unwrap();
-        let mut before = SimState::default();
-        world.state(&mut before);
+        let (mut world, before) = cube_world(&params);
         // An inverted range on a multibody joint with a motor: rapier clamps the motor's
         // target velocity between the two and panics.
         let handle = world.world.multibody_joints.iter().map(|(h, ..)| h).next().unwrap();

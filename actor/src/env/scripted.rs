@@ -48,7 +48,8 @@ pub struct ScriptedGrasp {
     finger_actions: FingerActions,
     /// Per env: the object's height at the first step (its target is `lift_height` above).
     start_z: Vec<f32>,
-    /// Per env: the goal root position and orientation in the world at the first step.
+    /// Per env: the goal root position and orientation in the world at the first step (kept
+    /// with `fixed_goal` only).
     first_goal: Vec<(Vector3<f32>, UnitQuaternion<f32>)>,
     /// Joint angles of the open hand (all zero).
     open: Vec<f32>,
@@ -113,10 +114,10 @@ impl ScriptedGrasp {
         let root_rot = rotation(ObsField::RootRot);
         let mut goal_pos = object_rot * vector(ObsField::GoalRootPos) + object_pos;
         let mut goal_rot = object_rot * rotation(ObsField::GoalRootRot);
-        if step == 0 {
-            self.first_goal[env] = (goal_pos, goal_rot);
-        }
         if self.fixed_goal {
+            if step == 0 {
+                self.first_goal[env] = (goal_pos, goal_rot);
+            }
             (goal_pos, goal_rot) = self.first_goal[env];
         }
         let goal_joints = read(ObsField::GoalJoints);
@@ -150,8 +151,8 @@ impl ScriptedGrasp {
                 0 => 1.0,
                 n => ((step.saturating_sub(self.approach_steps) + 1) as f32 / n as f32).min(1.0),
             };
-            for (o, g) in self.squeezed.iter_mut().zip(goal_joints) {
-                *o = closed * g;
+            for ((s, g), o) in self.squeezed.iter_mut().zip(goal_joints).zip(&self.open) {
+                *s = o + closed * (g - o);
             }
             for (&j, sign) in hand.actuation.finger_joints().iter().zip(&hand.flexion) {
                 self.squeezed[j] += closed * self.squeeze * sign;

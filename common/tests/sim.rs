@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unidex_common::hand::{Actuation, HandModel, Kinematics};
 use unidex_common::objects::{DecompositionCache, DecompositionParams, Mesh, bundled_set};
-use unidex_common::sim::{SimError, SimParams, SimState, Tabletop, TopDownGrasp};
+use unidex_common::sim::{JointViolation, SimError, SimParams, SimState, Tabletop, TopDownGrasp};
 
 /// A bundled object's convex pieces and its extents along the mesh axes.
 fn object(id: &str) -> (Vec<Mesh>, Vector3<f32>) {
@@ -324,8 +324,10 @@ fn read_back_forces_match_known_loads() {
 
 /// The proof that the physics can grasp: palm down over `box-002` at scale 0.08 lying on its
 /// largest face, fingers closed, root lifted: the box comes up with the hand.
-#[test]
-fn the_top_down_squeeze_lifts_a_box() {
+/// The scripted top-down squeeze of a lying box (scale 0.08): close for 50 steps, lift for 40
+/// at 4 mm a step (16 cm), then hold for a second. Returns how far the box rose, how far the
+/// root rose above its target start, and the worst joint violation over the run.
+fn top_down_squeeze(params: &SimParams) -> (f32, f32, JointViolation) {
     let hand = HandModel::shadow_hand();
     let (pieces, extents) = object("box-002-s0.08");
     // Lying: the smallest extent up, the middle one along the fingers (world x).
@@ -338,7 +340,7 @@ fn the_top_down_squeeze_lifts_a_box() {
     }
     let lying = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
     let height = extents[axes[0]];
-    let mut world = Tabletop::new(&hand, &pieces, &SimParams::default()).unwrap();
+    let mut world = Tabletop::new(&hand, &pieces, params).unwrap();
     let rest = Isometry3::from_parts(Translation3::new(0.0, 0.0, height / 2.0 + 0.001), lying);
     world.place(&rest, &far(), &vec![0.0; hand.dof()]).unwrap();
     world.settle(600).unwrap();
@@ -348,13 +350,33 @@ fn the_top_down_squeeze_lifts_a_box() {
     let root = squeeze.root_pose(&Point3::from(start.translation.vector), start.translation.z + height / 2.0);
     world.place(&start, &root, &vec![0.0; hand.dof()]).unwrap();
     let closed = squeeze.closed_fingers(&Actuation::new(&hand)).unwrap();
-    // Close for 50 steps, lift for 40 at 4 mm a step (16 cm), then hold for a second.
+    let mut worst = JointViolation::default();
     for k in 0..150 {
         let up = if (50..90).contains(&k) { 0.4 } else { 0.0 };
         world.step(&[0.0, 0.0, up, 0.0, 0.0, 0.0], &closed).unwrap();
+        let v = world.joint_violation();
+        worst.linear = worst.linear.max(v.linear);
+        worst.limit_excess = worst.limit_excess.max(v.limit_excess);
     }
     let end = state(&world);
-    let lifted = end.object.translation.z - start.translation.z;
+    (end.object.translation.z - start.translation.z, end.root.translation.z - root.translation.z, worst)
+}
+
+#[test]
+fn the_top_down_squeeze_lifts_a_box() {
+    let (lifted, root_rise, _) = top_down_squeeze(&SimParams::default());
     assert!(lifted > 0.05, "the box rose {lifted} m");
-    assert!((end.root.translation.z - root.translation.z - 0.16).abs() < 0.01);
+    assert!((root_rise - 0.16).abs() < 0.01);
+}
+
+#[test]
+fn the_joint_tree_solve_keeps_a_squeezing_hand_together_and_inside_its_limits() {
+    let tree = SimParams { joint_tree_solver: true, ..SimParams::default() };
+    let (_, _, pgs) = top_down_squeeze(&SimParams::default());
+    let (lifted, _, exact) = top_down_squeeze(&tree);
+    // The control: rapier's Gauss–Seidel alone lets the squeezing fingers come apart.
+    assert!(pgs.linear > 1e-3 || pgs.limit_excess > 0.05, "the control no longer fails: {pgs:?}");
+    assert!(exact.linear <= 1e-3, "finger joints came {} m apart", exact.linear);
+    assert!(exact.limit_excess <= 0.05, "a finger joint went {} rad past its limit", exact.limit_excess);
+    assert!(lifted > 0.05, "the box rose {lifted} m");
 }

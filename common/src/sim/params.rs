@@ -72,6 +72,10 @@ pub struct SimParams {
     /// Start each step's joint impulses from the last step's (`warmstart_joints`).
     /// Default false.
     pub warmstart_joints: bool,
+    /// Solve each tree of impulse joints (the hand) exactly after the contacts of every solver
+    /// pass (`joint_tree_solver`, the patched rapier in `vendor/rapier3d`): its joints then
+    /// neither separate nor pass their limits under a squeeze. Default false.
+    pub joint_tree_solver: bool,
     /// Gravitational acceleration (m/s²), along `gravity_direction`. Default 9.81.
     pub gravity: f32,
     /// The direction gravity pulls in (world frame; normalised when the world is built, so
@@ -163,6 +167,7 @@ impl Default for SimParams {
             pgs_iterations: 1,
             stabilization_iterations: 1,
             warmstart_joints: false,
+            joint_tree_solver: false,
             gravity: 9.81,
             gravity_direction: [0.0, 0.0, -1.0],
             table: true,

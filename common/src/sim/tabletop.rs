@@ -74,6 +74,7 @@ impl Tabletop {
             num_internal_pgs_iterations: params.pgs_iterations as usize,
             num_internal_stabilization_iterations: params.stabilization_iterations as usize,
             warmstart_joints: params.warmstart_joints,
+            joint_tree_solver: params.joint_tree_solver,
             // One friction row per contact point: the simplified model (one per manifold) was
             // found too weak to hold a grasp (issue 3).
             friction_model: FrictionModel::Coulomb,

@@ -73,8 +73,10 @@ pub struct SimParams {
     /// Default false.
     pub warmstart_joints: bool,
     /// Solve each tree of impulse joints (the hand) exactly after the contacts of every solver
-    /// pass (`joint_tree_solver`, the patched rapier in `vendor/rapier3d`): its joints then
-    /// neither separate nor pass their limits under a squeeze. Default false.
+    /// pass (`joint_tree_solver`, the patched rapier in `vendor/rapier3d`). Under a squeeze the
+    /// finger joints then stay within 0.5 mm of their anchors and 0.012 rad of their limits
+    /// (centimetres and radians without), at two thirds of the default speed (`BENCHMARKS.md`).
+    /// Default false.
     pub joint_tree_solver: bool,
     /// Gravitational acceleration (m/s²), along `gravity_direction`. Default 9.81.
     pub gravity: f32,

@@ -114,7 +114,7 @@ fn the_tree_solve_holds_a_loaded_chain_together() {
     // The control: Gauss–Seidel alone lets the chain come apart by centimetres.
     assert!(pgs.separation > 0.01, "the control no longer fails, so this test shows nothing: {pgs:?}");
     assert!(tree.separation < 1e-3, "joints came {} m apart", tree.separation);
-    // Under this load the limits still chatter (up to ~0.2 rad past, against ~2 rad for the
+    // Under this load the limits still chatter (up to ~0.15 rad past, against ~2.4 rad for the
     // control): the limit rows' active set is not yet stable with a load 200× the links' mass.
     assert!(tree.limit_excess < pgs.limit_excess / 4.0, "limits: tree {tree:?}, control {pgs:?}");
 }

@@ -395,6 +395,9 @@ fn replay_goal_executes_a_datasets_valid_grasps() {
     let per_object = v["per_object"].as_object().unwrap();
     let played: u64 = per_object.values().map(|o| o["episodes"].as_u64().unwrap()).sum();
     assert!(per_object.keys().all(|id| id.starts_with("box-")) && played == 2, "{v}");
+    // Each failed episode is put down to one phase.
+    let failed: u64 = v["lost_in"]["failed"].as_object().unwrap().values().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(failed, (2.0 * (1.0 - v["success_rate"].as_f64().unwrap())).round() as u64, "{v}");
     let said = failure(&[&rollout[..], &["--category", "cylinder"]].concat());
     assert!(said.contains("has no valid grasp"), "{said}");
     let said = failure(&["env", "rollout", "--policy", "scripted", "--goals", goals, "--episodes", "1"]);

@@ -11,7 +11,7 @@
 //! | `canonical.rs` | [`YawFrame`]: state canonicalisation about z |
 //! | `grasp_env.rs` | [`GraspEnv`]: one environment's reset (a random object, or a [`PlacedGoal`]'s) and step |
 //! | `vec_env.rs` | [`VecEnv`]: N environments, flat arrays, auto-reset |
-//! | `scripted.rs` | [`ScriptedGrasp`]: approach, close (with a squeeze past the goal), lift — the proof the physics can grasp |
+//! | `scripted.rs` | [`ScriptedGrasp`]: approach, close (with a squeeze past the goal), lift — the proof the physics can grasp; [`GraspTrace`]: where it moved the object |
 //! | `error.rs` | [`EnvError`] |
 //!
 //! The observation layout and reward definitions themselves live in `unidex_common::env`, so
@@ -36,5 +36,5 @@ pub use grasp_env::{EnvCounters, EpisodeOrigin, GraspEnv, PlacedGoal, StepOutcom
 pub use hand_setup::HandSetup;
 pub use object_pool::ObjectPool;
 pub use params::{Approach, DefaultGoal, EnvParams};
-pub use scripted::ScriptedGrasp;
+pub use scripted::{GraspTrace, REPLAY_DISTAL_SQUEEZE, REPLAY_STIFFENING, ScriptedGrasp};
 pub use vec_env::{StepTrace, VecEnv};

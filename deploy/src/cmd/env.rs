@@ -11,7 +11,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_actor::act::{self, FeatureCache};
-use unidex_actor::env::{Approach, EnvParams, HandSetup, ObjectPool, PlacedGoal, ScriptedGrasp, VecEnv};
+use unidex_actor::env::{
+    Approach, EnvParams, GraspTrace, HandSetup, ObjectPool, PlacedGoal, REPLAY_DISTAL_SQUEEZE,
+    REPLAY_STIFFENING, ScriptedGrasp, VecEnv,
+};
 use unidex_actor::record::{EnvRecorder, env_setup};
 use unidex_common::env::{EpisodeStats, Goal};
 use unidex_common::objects::{DecompositionCache, Manifest, ObjectParams, Split, bundled_set};
@@ -68,12 +71,22 @@ pub struct RolloutArgs {
     /// selected objects are the episodes' goals.
     #[arg(long, required_if_eq("policy", "replay-goal"))]
     goals: Option<PathBuf>,
-    /// With `--policy replay-goal`: how far past the goal the flexion joints are driven while
-    /// the hand closes and lifts (rad; the target stops at the joint's range): a synthesised
-    /// grasp only touches. At the default finger kp (1 N·m/rad) 1 rad asks each flexion
-    /// motor for its effort limit.
+    /// With `--policy replay-goal`: how far past the goal the knuckle and thumb flexion joints
+    /// are driven while the hand closes and lifts (rad; the target stops at the joint's
+    /// range): a synthesised grasp only touches. At the default finger kp (1 N·m/rad) 1 rad
+    /// asks each of those motors for its effort limit.
     #[arg(long, default_value_t = 1.0)]
     squeeze: f32,
+    /// With `--policy replay-goal`: the share of `--squeeze` given to the flexion joints that
+    /// drive a coupled one (a finger's PIP, which its DIP follows). Squeezed there, a rigid
+    /// finger curls to its limits past the object.
+    #[arg(long, default_value_t = REPLAY_DISTAL_SQUEEZE)]
+    distal_squeeze: f32,
+    /// With `--policy replay-goal`: each finger target goes this many times its joint's error
+    /// further while the hand closes and lifts, stiffness the script adds to the hand's kp
+    /// from the joint angles it observes (0: none).
+    #[arg(long, default_value_t = REPLAY_STIFFENING)]
+    stiffening: f32,
     /// Gaussian noise of this standard deviation added to every action before the
     /// environment clips it to [−1, 1]: how much of a learner's exploration noise the
     /// policy's grasp survives.
@@ -84,7 +97,9 @@ pub struct RolloutArgs {
     /// Record every step into this MCAP file (see `unidex replay`).
     #[arg(long)]
     record: Option<PathBuf>,
-    /// Print one JSON document instead of a summary.
+    /// Print one JSON document instead of a summary. With a scripted policy it has `lost_in`:
+    /// the failed episodes by the phase that lost the object (`lift`: it slid in the hand;
+    /// `approach` or `close`: lifted, but pushed off its target; `none`: neither).
     #[arg(long)]
     json: bool,
 }
@@ -306,13 +321,18 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
     let a_len = hand.action_len();
     let o_len = hand.layout.len();
     let mut scripted = match policy {
-        PolicyKind::ReplayGoal => ScriptedGrasp::replay(&hand, &params, envs, args.squeeze),
+        PolicyKind::ReplayGoal => {
+            let mut replay = ScriptedGrasp::replay(&hand, &params, envs, args.squeeze);
+            (replay.distal_squeeze, replay.stiffening) = (args.distal_squeeze, args.stiffening);
+            replay
+        }
         _ => ScriptedGrasp::new(&hand, &params, envs),
     };
     let mut acting = teacher.map(|t| t.acting(&hand)).transpose()?;
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed);
     let mut actions = vec![0.0f32; envs * a_len];
     let mut done: Vec<EpisodeStats> = Vec::with_capacity(episodes);
+    let mut traces: Vec<GraspTrace> = Vec::with_capacity(episodes);
     let bar = progress(episodes as u64, "episodes");
     // SIGINT/SIGTERM end the rollout early: the recording is finished, the episodes done so
     // far are reported.
@@ -339,10 +359,13 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         if let Some(r) = recorder.as_mut() {
             r.record_step(&env)?;
         }
-        for e in env.drain_episodes() {
+        // The episodes end in env order; an env whose episode ended is back at step 0.
+        let ended: Vec<usize> = (0..envs).filter(|&i| env.env(i).episode_step() == 0).collect();
+        for (e, i) in env.drain_episodes().into_iter().zip(ended) {
             if done.len() < episodes {
                 bar.inc(1);
                 done.push(e);
+                traces.push(scripted.trace(i));
             }
         }
     }
@@ -354,10 +377,13 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
     let n = done.len().max(1) as f32;
     let mean = |f: &dyn Fn(&EpisodeStats) -> f32| done.iter().map(f).sum::<f32>() / n;
     let counters = env.counters();
+    let scripted_policy = matches!(policy, PolicyKind::Scripted | PolicyKind::ReplayGoal);
     let summary = json!({
         "policy": policy.to_possible_value().map(|v| v.get_name().to_owned()),
         "goals": args.goals,
         "squeeze": (policy == PolicyKind::ReplayGoal).then_some(args.squeeze),
+        "distal_squeeze": (policy == PolicyKind::ReplayGoal).then_some(args.distal_squeeze),
+        "stiffening": (policy == PolicyKind::ReplayGoal).then_some(args.stiffening),
         "checkpoint": args.checkpoint,
         "stochastic": args.stochastic,
         "action_noise": action_noise,
@@ -373,6 +399,7 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         "max_joint_separation_m": done.iter().map(|e| e.max_joint_separation).fold(0.0, f32::max),
         "max_limit_excess_rad": done.iter().map(|e| e.max_limit_excess).fold(0.0, f32::max),
         "per_object": per_object(&done, &pool),
+        "lost_in": scripted_policy.then(|| lost_in(&done, &traces)),
         "sim_failures": counters.sim_failures,
         "non_finite_actions": counters.non_finite_actions,
         "clamped_actions": counters.clamped_actions,
@@ -394,8 +421,38 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
             summary["max_joint_separation_m"].as_f64().unwrap_or(0.0),
             summary["max_limit_excess_rad"].as_f64().unwrap_or(0.0),
         );
+        if scripted_policy {
+            println!("failed episodes by where the object was lost: {}", summary["lost_in"]["failed"]);
+        }
     }
     Ok(())
+}
+
+/// How far the object may move in a phase before the phase counts as where a failed episode
+/// lost it (m).
+const LOSS_TOLERANCE: f32 = 0.02;
+
+/// The failed episodes of a scripted policy by the first phase that moved the object more
+/// than [`LOSS_TOLERANCE`] (`approach`, `close`, `lift`; `none`: held, yet not at the target
+/// in time), with the median movements of each phase over all episodes.
+fn lost_in(done: &[EpisodeStats], traces: &[GraspTrace]) -> serde_json::Value {
+    let mut counts = std::collections::BTreeMap::<&str, u32>::new();
+    for (_, t) in done.iter().zip(traces).filter(|(e, _)| !e.success) {
+        *counts.entry(t.lost_in(LOSS_TOLERANCE).unwrap_or("none")).or_default() += 1;
+    }
+    let median = |f: fn(&GraspTrace) -> f32| {
+        let mut v: Vec<f32> = traces.iter().map(f).collect();
+        v.sort_by(f32::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    };
+    json!({
+        "tolerance_m": LOSS_TOLERANCE,
+        "failed": counts,
+        "median_approach_shift_m": median(|t| t.approach_shift),
+        "median_close_shift_m": median(|t| t.close_shift),
+        "median_lift_slip_m": median(|t| t.lift_slip),
+        "median_lift_turn_rad": median(|t| t.lift_turn),
+    })
 }
 
 /// Episodes and success rate of each object the episodes were played on, by object id.

@@ -76,7 +76,9 @@ pub struct SimParams {
     /// pass (`joint_tree_solver`, the patched rapier in `vendor/rapier3d`). Under a squeeze the
     /// finger joints then stay within 0.5 mm of their anchors and 0.012 rad of their limits
     /// (centimetres and radians without), at two thirds of the default speed (`BENCHMARKS.md`).
-    /// Default false.
+    /// A grasp then holds best with `pgs_iterations` 2 and `finger_armature` 1e-3: a contact on
+    /// a finger sees only its link's mass, so it converges with the tree over the sweeps
+    /// (`BENCHMARKS.md`, "Contacts and the tree: sweeps and armature"). Default false.
     pub joint_tree_solver: bool,
     /// Gravitational acceleration (m/s²), along `gravity_direction`. Default 9.81.
     pub gravity: f32,

@@ -67,7 +67,8 @@ pub struct SimParams {
     /// Default 1.
     pub pgs_iterations: u32,
     /// Position-stabilisation sweeps per solver iteration
-    /// (`num_internal_stabilization_iterations`). Default 1.
+    /// (`num_internal_stabilization_iterations`): sweeps without the position-error bias, and
+    /// the only ones that solve friction (rapier's default). Default 1.
     pub stabilization_iterations: u32,
     /// Start each step's joint impulses from the last step's (`warmstart_joints`).
     /// Default false.
@@ -106,11 +107,6 @@ pub struct SimParams {
     pub contact_frequency: f32,
     /// Damping ratio of the contacts' soft constraints. Default 10, rapier's.
     pub contact_damping_ratio: f32,
-    /// Penetration a contact is allowed before rapier pushes the bodies apart (m;
-    /// `normalized_allowed_linear_error` at length unit 1). Default 0.005, rapier's: below it
-    /// a contact only stops the bodies approaching, so a finger pressed less than this deep
-    /// presses with no force.
-    pub contact_allowed_error: f32,
     /// Let rapier keep a contact pair's points while the pair moved less than its recycle
     /// distance (`contact_recycling`). Default true, rapier's.
     pub contact_recycling: bool,
@@ -182,7 +178,6 @@ impl Default for SimParams {
             table_friction: 0.5,
             contact_frequency: 30.0,
             contact_damping_ratio: 10.0,
-            contact_allowed_error: 0.005,
             contact_recycling: true,
             contact_prediction: 0.02,
             finger_stiffness: 1.0,
@@ -242,7 +237,6 @@ impl SimParams {
             ("root_torque_limit", self.root_torque_limit),
         ];
         let non_negative = [
-            ("contact_allowed_error", self.contact_allowed_error),
             ("gravity", self.gravity),
             ("hand_gravity_scale", self.hand_gravity_scale),
             ("finger_armature", self.finger_armature),
@@ -306,7 +300,7 @@ mod tests {
         assert_eq!((p.gravity_direction, p.table), ([0.0, 0.0, -1.0], true));
         assert_eq!(p.gravity_vector(), nalgebra::Vector3::new(0.0, 0.0, -9.81));
         assert_eq!((p.object_friction, p.hand_friction, p.table_friction), (2.0, 1.0, 0.5));
-        assert_eq!((p.contact_prediction, p.contact_recycling, p.contact_allowed_error), (0.02, true, 0.005));
+        assert_eq!((p.contact_prediction, p.contact_recycling), (0.02, true));
         assert_eq!(
             (p.contact_frequency, p.contact_damping_ratio, p.stabilization_iterations),
             (30.0, 10.0, 1)

@@ -80,7 +80,6 @@ impl Tabletop {
             friction_model: FrictionModel::Coulomb,
             normalized_prediction_distance: params.contact_prediction,
             contact_recycling: params.contact_recycling,
-            normalized_allowed_linear_error: params.contact_allowed_error,
             contact_softness: SpringCoefficients::new(params.contact_frequency, params.contact_damping_ratio),
             ..IntegrationParameters::default()
         };

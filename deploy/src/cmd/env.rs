@@ -359,8 +359,8 @@ fn rollout(args: &RolloutArgs) -> anyhow::Result<()> {
         if let Some(r) = recorder.as_mut() {
             r.record_step(&env)?;
         }
-        // The episodes end in env order; an env whose episode ended is back at step 0.
-        let ended: Vec<usize> = (0..envs).filter(|&i| env.env(i).episode_step() == 0).collect();
+        // The episodes end in env order, one for each env whose episode ended at this step.
+        let ended: Vec<usize> = (0..envs).filter(|&i| env.truncated()[i]).collect();
         for (e, i) in env.drain_episodes().into_iter().zip(ended) {
             if done.len() < episodes {
                 bar.inc(1);

@@ -289,6 +289,8 @@ fn intruder_chunk() -> RolloutChunk {
     let (t, n) = (1, 1);
     RolloutChunk {
         actor: "intruder".into(),
+        incarnation: 1,
+        seq: 0,
         policy_version: u64::MAX / 2,
         steps: t,
         envs: n,

@@ -56,7 +56,7 @@ pub struct RecordTo {
 /// What an actor did, when it stops.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct WorkerStats {
-    /// Chunks published.
+    /// Chunks published: the next chunk's sequence number.
     pub chunks: u64,
     /// Weights versions taken.
     pub weights_taken: u64,
@@ -91,7 +91,9 @@ pub fn run(
         .wait()
         .map_err(zerr)?;
     let mut stats = WorkerStats::default();
-    tracing::info!(actor = %cfg.id, "waiting for weights");
+    // Names this process's chunk sequence: a restart under the same id begins a new one.
+    let incarnation: u64 = rand::random();
+    tracing::info!(actor = %cfg.id, incarnation = format!("{incarnation:016x}"), "waiting for weights");
 
     // The first weights decide the networks and so the observation.
     let (first, ppo) = loop {
@@ -103,7 +105,7 @@ pub fn run(
             Ok(found) => break found,
             Err(e) => {
                 stats.weights_refused += 1;
-                tracing::warn!(actor = %cfg.id, "refused weights: {e:#}");
+                tracing::warn!(actor = %cfg.id, refused = stats.weights_refused, "refused weights: {e:#}");
             }
         }
     };
@@ -145,16 +147,19 @@ pub fn run(
                 Ok(true) => {
                     stats.weights_taken += 1;
                     features.clear();
+                    tracing::debug!(actor = %cfg.id, version = acting.version, "weights taken");
                 }
                 Ok(false) => {}
                 Err(e) => {
                     stats.weights_refused += 1;
-                    tracing::warn!(actor = %cfg.id, "refused weights: {e:#}");
+                    tracing::warn!(actor = %cfg.id, refused = stats.weights_refused, "refused weights: {e:#}");
                 }
             }
         }
         let envs = Envs { train: &mut env, eval: eval.as_mut() };
-        let chunk = collect(envs, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng, recorder.as_mut())?;
+        let mut chunk =
+            collect(envs, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng, recorder.as_mut())?;
+        (chunk.incarnation, chunk.seq) = (incarnation, stats.chunks);
         publisher.put(chunk.encode()?).wait().map_err(zerr)?;
         stats.chunks += 1;
     }
@@ -213,8 +218,9 @@ struct Envs<'a> {
     eval: Option<&'a mut VecEnv>,
 }
 
-/// `horizon` steps of every environment with `acting`'s policy, as a chunk; the evaluation
-/// environments step with its mean action and only their episodes enter the chunk.
+/// `horizon` steps of every environment with `acting`'s policy, as a chunk (its sequence
+/// number and incarnation left 0 for the caller); the evaluation environments step with its
+/// mean action and only their episodes enter the chunk.
 fn collect(
     envs: Envs<'_>,
     acting: &Acting,
@@ -231,6 +237,8 @@ fn collect(
     let mut objects = ObjectTable::default();
     let mut c = RolloutChunk {
         actor: actor.to_owned(),
+        incarnation: 0,
+        seq: 0,
         policy_version: acting.version,
         steps: horizon,
         envs: n,

@@ -20,6 +20,10 @@ pub struct Counters {
     /// holds (`null` until a window has a success).
     #[serde(default)]
     pub best_eval_success: Option<f64>,
+    /// The last chunk sequence number seen from each actor process (`<actor>/<incarnation>`
+    /// in hex): a chunk seen before the checkpoint is not trained on again after a resume.
+    #[serde(default)]
+    pub last_seq: std::collections::BTreeMap<String, u64>,
 }
 
 /// What `state.json` holds: the preset's name and the configuration's hash (for people and
@@ -62,6 +66,11 @@ impl Checkpoint {
         Ok(())
     }
 
+    /// Whether `dir` holds a checkpoint (its `state.json`, written last).
+    pub fn exists(dir: &Path) -> bool {
+        dir.join("state.json").is_file()
+    }
+
     /// Reads the checkpoint in `dir`.
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
         let read = |name: &str| {
@@ -99,7 +108,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let c = Checkpoint {
             config: PpoConfig::smoke(),
-            counters: Counters { env_steps: 42, best_eval_success: Some(0.75) },
+            counters: Counters {
+                env_steps: 42,
+                best_eval_success: Some(0.75),
+                last_seq: [("a1/00000000000000ff".to_owned(), 9)].into(),
+            },
             weights: vec![1, 2, 3],
             optimizer: vec![4],
         };

@@ -3,7 +3,13 @@
 //!
 //! Staleness: a chunk acted by weights more than `max_staleness` versions older than the
 //! current ones is dropped and counted (not corrected: PPO's clipped ratio already bounds the
-//! off-policy error of the chunks it keeps).
+//! off-policy error of the chunks it keeps); so is one acted by a version ahead of the
+//! current one, which only a learner restarted from an older checkpoint receives (the
+//! weights that acted it are gone with the crash).
+//!
+//! Sequence: each actor process numbers its chunks; one whose number was seen already is
+//! dropped (`duplicate_chunks`), and a jump counts the chunks lost on the way (`lost_chunks`),
+//! so no step is trained on twice, across resumes too (the numbers are checkpointed).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
@@ -65,8 +71,12 @@ pub struct Trainer {
     /// Evaluation episodes since the last judgement of the best checkpoint.
     eval_window: EpisodeTally,
     actors: BTreeSet<String>,
+    /// Chunks taken from each actor id by this process.
+    chunks_by_actor: BTreeMap<String, u64>,
     refused: u64,
     stale: u64,
+    duplicates: u64,
+    lost: u64,
     started: Instant,
     last_update: Instant,
 }
@@ -102,8 +112,11 @@ impl Trainer {
             pending_samples: 0,
             eval_window: EpisodeTally::default(),
             actors: BTreeSet::new(),
+            chunks_by_actor: BTreeMap::new(),
             refused: 0,
             stale: 0,
+            duplicates: 0,
+            lost: 0,
             started: now,
             last_update: now,
         })
@@ -119,8 +132,8 @@ impl Trainer {
         Ok(WeightsMsg::encode(self.ppo.policy(), self.version(), self.ppo.config())?)
     }
 
-    /// Takes a chunk's bytes: refused (undecodable, foreign, NaN, wrong widths) and stale ones
-    /// are counted and dropped.
+    /// Takes a chunk's bytes: refused (undecodable, foreign, NaN, wrong widths), duplicate
+    /// and stale ones are counted and dropped.
     pub fn offer(&mut self, bytes: &[u8]) {
         let chunk = match RolloutChunk::decode(bytes) {
             Ok(c) if c.obs_dim != self.cfg.dims.state || c.action_dim != self.cfg.dims.action => {
@@ -136,11 +149,27 @@ impl Trainer {
                 return;
             }
         };
-        if chunk.policy_version + self.cfg.max_staleness < self.version() {
+        let source = format!("{}/{:016x}", chunk.actor, chunk.incarnation);
+        match self.counters.last_seq.get(&source) {
+            Some(&last) if chunk.seq <= last => {
+                self.duplicates += 1;
+                tracing::warn!(%source, seq = chunk.seq, last, "a chunk seen before was dropped");
+                return;
+            }
+            Some(&last) if chunk.seq > last + 1 => {
+                self.lost += chunk.seq - last - 1;
+                tracing::info!(%source, lost = chunk.seq - last - 1, "chunks lost on the way");
+            }
+            _ => {}
+        }
+        self.counters.last_seq.insert(source, chunk.seq);
+        let window = self.version().saturating_sub(self.cfg.max_staleness)..=self.version();
+        if !window.contains(&chunk.policy_version) {
             self.stale += 1;
             tracing::debug!(actor = %chunk.actor, version = chunk.policy_version, "stale chunk dropped");
             return;
         }
+        *self.chunks_by_actor.entry(chunk.actor.clone()).or_default() += 1;
         self.pending_samples += chunk.samples();
         self.pending.push(chunk);
     }
@@ -190,6 +219,9 @@ impl Trainer {
         m.lr = f64::from(stats.lr);
         m.stale_chunks = self.stale;
         m.refused_messages = self.refused;
+        m.duplicate_chunks = self.duplicates;
+        m.lost_chunks = self.lost;
+        m.chunks_by_actor = self.chunks_by_actor.clone();
         Ok(m)
     }
 
@@ -396,6 +428,75 @@ mod tests {
 
     fn tally(episodes: u64, successes: u64) -> EpisodeTally {
         EpisodeTally { episodes, successes, return_sum: 0.0 }
+    }
+
+    fn smoke_trainer() -> Trainer {
+        let cfg = TrainerConfig {
+            ppo: PpoConfig::smoke(),
+            dims: PolicyDims { state: 3, action: 2 },
+            max_staleness: 2,
+            checkpoint_dir: None,
+            checkpoint_every: 10,
+            resume: false,
+            max_updates: None,
+            threads: 1,
+            seed: 0,
+        };
+        Trainer::new("t", cfg).unwrap()
+    }
+
+    /// A one-step chunk of the smoke trainer's widths.
+    fn chunk(actor: &str, incarnation: u64, seq: u64, policy_version: u64) -> Vec<u8> {
+        RolloutChunk {
+            actor: actor.into(),
+            incarnation,
+            seq,
+            policy_version,
+            steps: 1,
+            envs: 1,
+            obs_dim: 3,
+            action_dim: 2,
+            cloud_points: 0,
+            env_ids: vec![0],
+            obs: vec![0.0; 3],
+            clouds: vec![],
+            cloud_index: vec![0],
+            actions: vec![0.0; 2],
+            log_probs: vec![0.0],
+            values: vec![0.0],
+            rewards: vec![0.0],
+            reward_terms: vec![0.0; RewardTerms::NAMES.len()],
+            truncated: vec![0],
+            bootstrap: vec![0.0],
+            episodes: vec![],
+            eval_episodes: vec![],
+        }
+        .encode()
+        .unwrap()
+    }
+
+    #[test]
+    fn a_chunk_seen_before_is_dropped_and_gaps_count_as_lost() {
+        let mut t = smoke_trainer();
+        t.offer(&chunk("a", 1, 0, 0));
+        t.offer(&chunk("a", 1, 0, 0));
+        t.offer(&chunk("a", 1, 3, 0));
+        t.offer(&chunk("a", 1, 2, 0));
+        // The same id restarted: a new incarnation, a new sequence from 0.
+        t.offer(&chunk("a", 2, 0, 0));
+        assert_eq!((t.pending.len(), t.duplicates, t.lost), (3, 2, 2));
+        assert_eq!(t.chunks_by_actor["a"], 3);
+        assert_eq!(t.counters.last_seq["a/0000000000000001"], 3);
+    }
+
+    #[test]
+    fn chunks_acted_outside_the_version_window_are_dropped() {
+        let mut t = smoke_trainer();
+        // Version 0: a chunk "ahead" is from weights this learner never published.
+        t.offer(&chunk("a", 1, 0, 1));
+        t.offer(&chunk("a", 1, 1, 0));
+        assert_eq!((t.pending.len(), t.stale), (1, 1));
+        assert_eq!(t.duplicates + t.lost, 0, "a stale chunk still moves its sequence on");
     }
 
     #[test]

@@ -55,10 +55,17 @@ pub struct Metrics {
     pub entropy: f64,
     /// Learning rate after the update (KL-adaptive).
     pub lr: f64,
-    /// Chunks dropped for being more than the staleness limit behind.
+    /// Chunks dropped for being acted by weights outside the learner's window: more than the
+    /// staleness limit behind, or ahead (a learner restarted from an older checkpoint).
     pub stale_chunks: u64,
     /// Messages refused (wrong schema or version, undecodable, non-finite).
     pub refused_messages: u64,
+    /// Chunks dropped because their actor process's sequence number was seen already.
+    pub duplicate_chunks: u64,
+    /// Chunks that gaps in the actors' sequence numbers say never arrived.
+    pub lost_chunks: u64,
+    /// Chunks taken (trained on or waiting for the next update), by actor id.
+    pub chunks_by_actor: std::collections::BTreeMap<String, u64>,
 }
 
 /// The losses of one update (means over its minibatches).

@@ -29,4 +29,4 @@ pub use weights::WeightsMsg;
 
 /// The schema version of every message this build writes and the only one it reads. Bump it
 /// whenever a field changes meaning, shape or name.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;

@@ -19,6 +19,12 @@ const SCHEMA: &str = "unidex.rollout";
 pub struct RolloutChunk {
     /// The actor's id (also the last chunk of its key).
     pub actor: String,
+    /// A number the actor draws at random when it starts: `(actor, incarnation)` names one
+    /// actor process, so a restarted actor with the same id starts a new chunk sequence.
+    pub incarnation: u64,
+    /// The chunk's place in its incarnation's sequence, from 0: the learner drops a chunk it
+    /// has seen (`duplicate_chunks`) and counts the ones a gap says were lost (`lost_chunks`).
+    pub seq: u64,
     /// The weights version that chose every action of the chunk.
     pub policy_version: u64,
     /// T.
@@ -78,6 +84,8 @@ impl RolloutChunk {
             (json("episodes", &self.episodes)?, json("eval_episodes", &self.eval_episodes)?);
         Envelope::new(SCHEMA)
             .field("actor", &self.actor)
+            .field("incarnation", self.incarnation)
+            .field("seq", self.seq)
             .field("policy_version", self.policy_version)
             .field("steps", t)
             .field("envs", n)
@@ -123,6 +131,8 @@ impl RolloutChunk {
         };
         let chunk = Self {
             actor: m.field("actor")?,
+            incarnation: m.field("incarnation")?,
+            seq: m.field("seq")?,
             policy_version: m.field("policy_version")?,
             steps: t,
             envs: n,
@@ -172,6 +182,8 @@ pub(crate) mod tests {
         let seq = |len: usize| (0..len).map(|i| i as f32 * 0.5 - 1.0).collect::<Vec<_>>();
         RolloutChunk {
             actor: "a0".into(),
+            incarnation: 0x5eed,
+            seq: 3,
             policy_version: 7,
             steps: t,
             envs: n,

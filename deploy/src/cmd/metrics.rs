@@ -56,6 +56,7 @@ pub fn run(
         println!("{}", COLUMNS.iter().map(|(h, _)| format!("{h:>11}")).collect::<String>());
     }
     let mut shown = 0u64;
+    let mut refused = 0u64;
     let mut last = Instant::now();
     while count.is_none_or(|c| shown < c) {
         if timeout.is_some_and(|t| last.elapsed() > Duration::from_secs_f64(t)) {
@@ -65,7 +66,8 @@ pub fn run(
         let m = match Metrics::decode(&sample.payload().to_bytes()) {
             Ok(m) => m,
             Err(e) => {
-                tracing::warn!("refused a metrics message: {e}");
+                refused += 1;
+                tracing::warn!(refused, "refused a metrics message: {e}");
                 continue;
             }
         };

@@ -106,6 +106,10 @@ pub struct LearnerArgs {
     /// Continue from the checkpoint in `--checkpoint-dir`: same version line, same schedule.
     #[arg(long)]
     resume: bool,
+    /// `--resume` when `--checkpoint-dir` holds a checkpoint, a fresh start when it does not:
+    /// one command for a service's first start and every restart after a crash.
+    #[arg(long, conflicts_with = "resume", requires = "checkpoint_dir")]
+    resume_if_present: bool,
     /// Stop after this many updates (counting those before a resume).
     #[arg(long)]
     max_updates: Option<u64>,
@@ -138,7 +142,12 @@ impl LearnerArgs {
             max_staleness: self.max_staleness,
             checkpoint_dir: self.checkpoint_dir.clone(),
             checkpoint_every: self.checkpoint_every,
-            resume: self.resume,
+            resume: self.resume
+                || (self.resume_if_present
+                    && self
+                        .checkpoint_dir
+                        .as_deref()
+                        .is_some_and(unidex_learner::checkpoint::Checkpoint::exists)),
             max_updates: self.max_updates,
             threads: self.learner_threads,
             seed: self.net_seed,

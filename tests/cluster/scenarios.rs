@@ -1,0 +1,486 @@
+//! The fault scenarios. Each builds a fresh cluster, brings the run to a steady state, does
+//! one thing a real cluster does, and measures what must hold afterwards.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use serde::Serialize;
+use serde_json::{Map, Value, json};
+
+use crate::hosts::Cluster;
+use crate::procs::{Proc, field, logged_at};
+use crate::units::Unit;
+use crate::watch::{Seen, Watch};
+
+/// The hosts of every scenario, in address order (`router` is `10.213.0.1`).
+const HOSTS: [&str; 7] = ["router", "learner", "actor1", "actor2", "actor3", "intruder", "monitor"];
+
+/// The actor hosts; each runs instance 1 of the actor unit at the start.
+const ACTOR_HOSTS: [&str; 3] = ["actor1", "actor2", "actor3"];
+
+/// The run id the units give.
+const RUN: &str = "main";
+
+/// Flags set on the units' commands so that a whole cluster fits one small machine: the
+/// `smoke` networks and two environments on one thread per actor. Everything else is the
+/// units' own.
+const LEARNER_FLAGS: [(&str, &str); 2] = [("--preset", "smoke"), ("--checkpoint-every", "5")];
+const ACTOR_ENVS: usize = 2;
+const ACTOR_FLAGS: [(&str, &str); 2] = [("--envs", "2"), ("--threads", "1")];
+
+/// Updates every live actor must contribute to after a fault for training to count as
+/// continued.
+const CONTINUED_UPDATES: u64 = 3;
+
+/// The scenarios, by name, in the order `all` runs them.
+pub const NAMES: [&str; 6] =
+    ["actor-kill", "link-cut", "lossy-link", "router-restart", "learner-restart", "bad-messages"];
+
+/// What the harness starts roles with: the binary, the units, where logs and state go.
+pub struct Plan {
+    /// The `unidex` binary.
+    pub unidex: PathBuf,
+    /// The harness binary itself (the intruder runs its `intrude` subcommand).
+    pub harness: PathBuf,
+    /// Logs and the learner's state, one folder per scenario.
+    pub out: PathBuf,
+    /// The units.
+    pub router: Unit,
+    /// The learner unit.
+    pub learner: Unit,
+    /// The actor template unit.
+    pub actor: Unit,
+}
+
+/// One scenario's figures: the keys the issue names first, then its own.
+#[derive(Debug, Serialize)]
+pub struct Outcome {
+    /// Its name.
+    pub scenario: &'static str,
+    /// Whether everything that must hold did.
+    pub passed: bool,
+    /// After the fault, every live actor contributed to further updates.
+    pub training_continued: bool,
+    /// Rollout steps the learner received twice (and dropped).
+    pub duplicate_steps: u64,
+    /// Chunks cut off in the middle that the learner took. The learner takes a chunk only
+    /// when it decodes whole (every array's length checked against its declared shape), so
+    /// a chunk cut by a kill or a link shows in `refused_messages` instead; `bad-messages`
+    /// sends one cut in half and counts whether it was taken.
+    pub partial_chunks_used: u64,
+    /// Seconds from the end of the fault to the affected role contributing again.
+    pub recovery_s: f64,
+    /// What the scenario measured besides, and why it failed where it did.
+    #[serde(flatten)]
+    pub details: Map<String, Value>,
+}
+
+/// Runs scenario `name`; an error inside it is a failed outcome, with the error.
+pub fn run(plan: &Plan, name: &'static str) -> Outcome {
+    let out = plan.out.join(name);
+    let result = std::fs::create_dir_all(&out).map_err(anyhow::Error::from).and_then(|()| {
+        let mut run = Run::start(plan, &out)?;
+        let mut o = Outcome {
+            scenario: name,
+            passed: false,
+            training_continued: false,
+            duplicate_steps: 0,
+            partial_chunks_used: 0,
+            recovery_s: f64::NAN,
+            details: Map::new(),
+        };
+        let checks = match name {
+            "actor-kill" => actor_kill(&mut run, &mut o),
+            "link-cut" => link_cut(&mut run, &mut o),
+            "lossy-link" => lossy_link(&mut run, &mut o),
+            "router-restart" => router_restart(&mut run, &mut o),
+            "learner-restart" => learner_restart(&mut run, &mut o),
+            "bad-messages" => bad_messages(&mut run, &mut o),
+            _ => unreachable!("names are checked by the caller"),
+        }?;
+        o.training_continued = run.continued(Instant::now())?;
+        let crashed: Vec<String> =
+            run.all_procs().filter_map(|p| (!p.killed && !p.alive()).then(|| p.name.clone())).collect();
+        o.details.insert("crashed".into(), json!(crashed));
+        o.passed = checks
+            && o.training_continued
+            && crashed.is_empty()
+            && o.duplicate_steps == 0
+            && o.partial_chunks_used == 0;
+        Ok(o)
+    });
+    result.unwrap_or_else(|e| Outcome {
+        scenario: name,
+        passed: false,
+        training_continued: false,
+        duplicate_steps: 0,
+        partial_chunks_used: 0,
+        recovery_s: f64::NAN,
+        details: [("error".to_owned(), json!(format!("{e:#}")))].into_iter().collect(),
+    })
+}
+
+/// A cluster with its roles up and the run steady.
+struct Run<'p> {
+    plan: &'p Plan,
+    out: PathBuf,
+    // Declared first, dropped first: the roles stop before their namespaces go.
+    router: Proc,
+    learner: Proc,
+    actors: Vec<Proc>,
+    watch: Watch,
+    cluster: Cluster,
+}
+
+impl<'p> Run<'p> {
+    /// Creates the hosts, starts router, learner, monitor and one actor per actor host, and
+    /// waits until every actor has contributed to the learner's updates.
+    fn start(plan: &'p Plan, out: &Path) -> anyhow::Result<Self> {
+        let cluster = Cluster::create(&HOSTS)?;
+        let router = start_router(plan, &cluster, out, "router")?;
+        let learner = start_learner(plan, &cluster, out, "learner")?;
+        let monitor_cmd = vec![
+            plan.unidex.display().to_string(),
+            "metrics".into(),
+            "--run".into(),
+            RUN.into(),
+            "--mode".into(),
+            "client".into(),
+            "--connect".into(),
+            format!("tcp/{}:7447", cluster.host("router").addr),
+            "--json".into(),
+        ];
+        let watch = Watch::start(cluster.host("monitor"), &monitor_cmd, &out.join("monitor.log"))?;
+        let mut run = Self { plan, out: out.to_owned(), router, learner, actors: Vec::new(), watch, cluster };
+        for host in ACTOR_HOSTS {
+            run.start_actor(host, 1)?;
+        }
+        let ids = run.actor_ids();
+        run.watch.wait(
+            Instant::now() - Duration::from_secs(3600),
+            Duration::from_secs(240),
+            "every actor contributing",
+            |s| {
+                s.u("actors") == ids.len() as u64
+                    && ids.iter().all(|a| s.chunks_of(a) > 0)
+                    && s.u("updates") >= 3
+            },
+        )?;
+        tracing::info!("steady: {} actors contributing", ids.len());
+        Ok(run)
+    }
+
+    /// Starts instance `instance` of the actor unit on `host` (id `<host>-<instance>`).
+    fn start_actor(&mut self, host: &str, instance: u32) -> anyhow::Result<&mut Proc> {
+        let i = instance.to_string();
+        let id = format!("{host}-{i}");
+        let argv = command(self.plan, &self.plan.actor, &self.cluster, &self.out, host, &i, &ACTOR_FLAGS);
+        self.actors.push(Proc::start(self.cluster.host(host), &id, &argv, &self.out)?);
+        Ok(self.actors.last_mut().expect("just pushed"))
+    }
+
+    /// The ids of the actors still running.
+    fn actor_ids(&mut self) -> Vec<String> {
+        self.actors.iter_mut().filter_map(|a| a.alive().then(|| a.name.clone())).collect()
+    }
+
+    fn all_procs(&mut self) -> impl Iterator<Item = &mut Proc> {
+        [&mut self.router, &mut self.learner].into_iter().chain(self.actors.iter_mut())
+    }
+
+    /// Whether, from `since`, the learner makes [`CONTINUED_UPDATES`] more updates and every
+    /// running actor has chunks in them.
+    fn continued(&mut self, since: Instant) -> anyhow::Result<bool> {
+        let Some(start) = self.watch.last() else { return Ok(false) };
+        let ids = self.actor_ids();
+        let done =
+            self.watch.wait(since, Duration::from_secs(120), "further updates from every actor", |s| {
+                s.u("updates") >= start.u("updates") + CONTINUED_UPDATES
+                    && ids.iter().all(|a| s.chunks_of(a) > start.chunks_of(a))
+            });
+        Ok(done.is_ok())
+    }
+
+    /// Samples in one actor's chunk.
+    fn samples_per_chunk(&self) -> u64 {
+        (ACTOR_ENVS * unidex_common::policy::PpoConfig::smoke().horizon) as u64
+    }
+}
+
+/// The unit words' host names, specifiers and paths for `host`'s instance `instance`.
+fn replacements<'a>(
+    plan: &'a Plan,
+    cluster: &'a Cluster,
+    out: &Path,
+    host: &'a str,
+    instance: &'a str,
+) -> Vec<(&'a str, String)> {
+    vec![
+        ("/usr/local/bin/unidex", plan.unidex.display().to_string()),
+        ("router.lan", cluster.host("router").addr.clone()),
+        // The scenario's own state: each learner starts fresh, and its restart finds it.
+        ("/var/lib/unidex", out.join("state").display().to_string()),
+        ("%H", host.to_owned()),
+        ("%i", instance.to_owned()),
+    ]
+}
+
+/// `unit`'s command for `host`'s instance `instance`, with the flags `set`.
+fn command(
+    plan: &Plan,
+    unit: &Unit,
+    cluster: &Cluster,
+    out: &Path,
+    host: &str,
+    instance: &str,
+    set: &[(&str, &str)],
+) -> Vec<String> {
+    let r = replacements(plan, cluster, out, host, instance);
+    let r: Vec<(&str, &str)> = r.iter().map(|(a, b)| (*a, b.as_str())).collect();
+    unit.command(&r, set)
+}
+
+fn start_router(plan: &Plan, cluster: &Cluster, out: &Path, name: &str) -> anyhow::Result<Proc> {
+    let mut p = Proc::start(
+        cluster.host("router"),
+        name,
+        &command(plan, &plan.router, cluster, out, "router", "1", &[]),
+        out,
+    )?;
+    p.wait_line("router up", Duration::from_secs(30))?;
+    Ok(p)
+}
+
+fn start_learner(plan: &Plan, cluster: &Cluster, out: &Path, name: &str) -> anyhow::Result<Proc> {
+    let argv = command(plan, &plan.learner, cluster, out, "learner", "1", &LEARNER_FLAGS);
+    let mut p = Proc::start(cluster.host("learner"), name, &argv, out)?;
+    p.wait_line("weights published", Duration::from_secs(60))?;
+    Ok(p)
+}
+
+fn secs(d: Duration) -> f64 {
+    (d.as_secs_f64() * 1000.0).round() / 1000.0
+}
+
+/// The newest metrics message that arrived before `t`.
+fn newest_before(watch: &Watch, t: Instant) -> Option<Seen> {
+    watch.all().into_iter().rev().find(|s| s.at <= t)
+}
+
+/// `kill -9` an actor in the middle of its work, start a new one on its host.
+fn actor_kill(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    let before = run.watch.last().expect("steady");
+    let gaps_before = typical_gap(&run.watch);
+    let killed_at = Instant::now();
+    run.actors[0].kill();
+    std::thread::sleep(Duration::from_secs(5));
+    let started = Instant::now();
+    let new = run.start_actor("actor1", 2)?;
+    let (_, waiting) = new.wait_line("waiting for weights", Duration::from_secs(60))?;
+    let (acting, line) = new.wait_line("acting", Duration::from_secs(60))?;
+    let acting_version = field(&line, "version").unwrap_or(0);
+    // By the logs' own clocks (the harness sees a line up to one poll late): the version
+    // published last before the actor subscribed, and the time from there to acting.
+    let (joined, acted) =
+        (logged_at(&waiting).context("a log time")?, logged_at(&line).context("a log time")?);
+    let newest = run.watch.all().iter().rev().find(|s| s.wall <= joined).map_or(0, |s| s.u("version"));
+    let back = run
+        .watch
+        .wait(acting, Duration::from_secs(120), "the new actor's chunks", |s| s.chunks_of("actor1-2") > 0)?;
+    let gap = run.watch.longest_gap(killed_at);
+    let after = run.watch.last().expect("seen");
+    o.recovery_s = secs(back.at - started);
+    o.duplicate_steps =
+        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    let join_to_acting = secs(acted.duration_since(joined).unwrap_or_default());
+    o.details.extend([
+        ("join_to_acting_s".into(), json!(join_to_acting)),
+        ("acting_version".into(), json!(acting_version)),
+        ("newest_version_at_join".into(), json!(newest)),
+        ("longest_update_gap_s".into(), json!(secs(gap))),
+        ("typical_update_gap_s".into(), json!(secs(gaps_before))),
+        ("refused_messages".into(), json!(after.u("refused_messages") - before.u("refused_messages"))),
+    ]);
+    // Never stalls: no gap between updates beyond three typical ones (one actor fewer) and a
+    // second; the newcomer acts with the weights that were newest when it joined.
+    let stalled = gap > gaps_before * 3 + Duration::from_secs(1);
+    Ok(!stalled && acting_version >= newest && join_to_acting <= 1.0)
+}
+
+/// The median time between updates so far.
+fn typical_gap(watch: &Watch) -> Duration {
+    let t: Vec<Instant> = watch.all().iter().map(|s| s.at).collect();
+    let mut gaps: Vec<Duration> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.sort();
+    gaps.get(gaps.len() / 2).copied().unwrap_or(Duration::from_secs(1))
+}
+
+/// `ip link set down` on an actor host for 10 s, then up.
+fn link_cut(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    let a = "actor1-1";
+    let before = run.watch.last().expect("steady");
+    run.cluster.set_link("actor1", false)?;
+    std::thread::sleep(Duration::from_secs(10));
+    let during = run.watch.last().expect("seen");
+    run.cluster.set_link("actor1", true)?;
+    let up = Instant::now();
+    let at_up = during.chunks_of(a);
+    let back =
+        run.watch.wait(up, Duration::from_secs(120), "the cut actor's chunks", |s| s.chunks_of(a) > at_up)?;
+    o.recovery_s = secs(back.at - up);
+    let after = run.watch.last().expect("seen");
+    o.duplicate_steps =
+        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.details.extend([
+        ("updates_while_cut".into(), json!(during.u("updates") - before.u("updates"))),
+        ("lost_chunks".into(), json!(after.u("lost_chunks") - before.u("lost_chunks"))),
+        ("refused_messages".into(), json!(after.u("refused_messages") - before.u("refused_messages"))),
+    ]);
+    Ok(during.u("updates") > before.u("updates"))
+}
+
+/// A lossy, slow link on an actor host for 20 s: `tc netem` loss 10 %, delay 100 ms, or
+/// where the kernel has no netem, what it has (see [`Cluster::impair`]).
+fn lossy_link(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    let a = "actor2-1";
+    let before = run.watch.last().expect("steady");
+    let impairment = run.cluster.impair("actor2")?;
+    o.details.insert("impairment".into(), json!(impairment));
+    std::thread::sleep(Duration::from_secs(20));
+    let during = run.watch.last().expect("seen");
+    run.cluster.repair("actor2")?;
+    let clear = Instant::now();
+    let at_clear = during.chunks_of(a);
+    let back = run
+        .watch
+        .wait(clear, Duration::from_secs(120), "the lossy actor's chunks", |s| s.chunks_of(a) > at_clear)?;
+    o.recovery_s = secs(back.at - clear);
+    let after = run.watch.last().expect("seen");
+    o.duplicate_steps =
+        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    let through = during.chunks_of(a) - before.chunks_of(a);
+    o.details.extend([
+        ("chunks_through_lossy_link".into(), json!(through)),
+        ("lost_chunks".into(), json!(after.u("lost_chunks") - before.u("lost_chunks"))),
+        ("refused_messages".into(), json!(after.u("refused_messages") - before.u("refused_messages"))),
+    ]);
+    Ok(through > 0)
+}
+
+/// `kill -9` the router, start it again 3 s later.
+fn router_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    let before = run.watch.last().expect("steady");
+    run.router.kill();
+    std::thread::sleep(Duration::from_secs(3));
+    let up = Instant::now();
+    run.router = start_router(run.plan, &run.cluster, &run.out, "router-2")?;
+    let ids = run.actor_ids();
+    let back =
+        run.watch.wait(up, Duration::from_secs(120), "every actor's chunks after the restart", |s| {
+            s.u("updates") > before.u("updates") && ids.iter().all(|a| s.chunks_of(a) > before.chunks_of(a))
+        })?;
+    o.recovery_s = secs(back.at - up);
+    let after = run.watch.last().expect("seen");
+    o.duplicate_steps =
+        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.details.extend([
+        ("lost_chunks".into(), json!(after.u("lost_chunks") - before.u("lost_chunks"))),
+        ("version_before".into(), json!(before.u("version"))),
+        ("version_after".into(), json!(after.u("version"))),
+    ]);
+    Ok(after.u("version") > before.u("version"))
+}
+
+/// `kill -9` the learner, start it again with the unit's command (which resumes from the
+/// checkpoint it finds).
+fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    // Past a checkpoint (every 5 updates), so there is one to resume.
+    run.watch.wait(
+        Instant::now() - Duration::from_secs(3600),
+        Duration::from_secs(120),
+        "a checkpoint",
+        |s| s.u("updates") >= 6,
+    )?;
+    let before = run.watch.last().expect("steady");
+    run.learner.kill();
+    let crashed_at = Instant::now();
+    std::thread::sleep(Duration::from_secs(2));
+    let restarted = Instant::now();
+    run.learner = start_learner(run.plan, &run.cluster, &run.out, "learner-2")?;
+    let (_, line) = run.learner.wait_line("resumed", Duration::from_secs(10))?;
+    let resumed = field(&line, "version").unwrap_or(0);
+    let (_, line) = run.learner.wait_line(" update ", Duration::from_secs(120))?;
+    let first = field(&line, "version").unwrap_or(0);
+    let ids = run.actor_ids();
+    // The new learner's counters start from zero: its first messages are the ones with
+    // chunks from every actor and a version past the resumed one.
+    let back = run.watch.wait(
+        restarted,
+        Duration::from_secs(120),
+        "every actor's chunks at the new learner",
+        |s| s.u("version") > resumed && ids.iter().all(|a| s.chunks_of(a) > 0),
+    )?;
+    o.recovery_s = secs(back.at - restarted);
+    let after = run.watch.last().expect("seen");
+    // Duplicates the old learner dropped before it died, and all the new one dropped.
+    let old = newest_before(&run.watch, crashed_at).expect("seen");
+    o.duplicate_steps = (old.u("duplicate_chunks") - before.u("duplicate_chunks")
+        + after.u("duplicate_chunks"))
+        * run.samples_per_chunk();
+    o.details.extend([
+        ("version_at_crash".into(), json!(old.u("version"))),
+        ("version_resumed".into(), json!(resumed)),
+        ("first_version_after".into(), json!(first)),
+        ("stale_chunks_after".into(), json!(after.u("stale_chunks"))),
+        ("lost_chunks_after".into(), json!(after.u("lost_chunks"))),
+    ]);
+    // The line continues from the checkpoint, which is at most 5 updates behind the crash.
+    Ok(first == resumed + 1 && resumed <= old.u("version") && resumed + 5 >= old.u("version"))
+}
+
+/// Foreign, corrupt and old-schema messages on every key, from the intruder host.
+fn bad_messages(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    let before = run.watch.last().expect("steady");
+    let argv = vec![
+        run.plan.harness.display().to_string(),
+        "intrude".into(),
+        "--run".into(),
+        RUN.into(),
+        "--connect".into(),
+        format!("tcp/{}:7447", run.cluster.host("router").addr),
+    ];
+    let mut intruder = Proc::start(run.cluster.host("intruder"), "intruder", &argv, &run.out)?;
+    let sent = Instant::now();
+    while intruder.alive() && sent.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let published = intruder.count("published ");
+    let kinds = crate::intrude::KINDS.len() as u64;
+    let refused = run.watch.wait(sent, Duration::from_secs(60), "the learner's refusals", |s| {
+        s.u("refused_messages") >= before.u("refused_messages") + kinds
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let after = run.watch.last().expect("seen");
+    let actors_refused: Vec<usize> = run.actors.iter_mut().map(|a| a.count("refused weights")).collect();
+    let monitor_log = std::fs::read_to_string(run.out.join("monitor.log")).unwrap_or_default();
+    let monitor_refused = monitor_log.matches("refused a metrics message").count();
+    o.recovery_s = 0.0;
+    o.duplicate_steps =
+        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    let learner_refused = after.u("refused_messages") - before.u("refused_messages");
+    // The bad rollout messages (one of them a chunk cut in half) that were not refused.
+    o.partial_chunks_used = kinds.saturating_sub(learner_refused);
+    o.details.extend([
+        ("published".into(), json!(published)),
+        ("learner_refused".into(), json!(learner_refused)),
+        ("actors_refused".into(), json!(actors_refused)),
+        ("monitor_refused".into(), json!(monitor_refused)),
+    ]);
+    let k = kinds as usize;
+    Ok(refused.is_ok()
+        && published == 3 * k
+        && learner_refused == kinds
+        && actors_refused.iter().all(|&n| n == k)
+        && monitor_refused == k)
+}

@@ -366,3 +366,69 @@ fn learner_and_actor_carry_on_when_their_router_goes_away_and_comes_back() {
     });
     assert!(after["env_steps"].as_u64() > before["env_steps"].as_u64(), "{after}");
 }
+
+/// `unidex certs` and the shipped `deploy/tls/` configurations: the roles meet over mutual
+/// TLS; a client without a certificate is kept out, and one with an actor's certificate
+/// cannot read the metrics an observer's reads.
+#[test]
+fn a_deployment_over_tls_admits_its_roles_and_nobody_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let tls = dir.path().join("tls");
+    let certs = |extra: &[&str]| {
+        let mut args = vec!["certs", "--out", tls.to_str().unwrap(), "--host", "127.0.0.1"];
+        args.extend(extra);
+        Command::new(env!("CARGO_BIN_EXE_unidex")).args(&args).output().unwrap()
+    };
+    assert!(certs(&[]).status.success());
+    let again = certs(&[]);
+    assert!(!again.status.success(), "existing credentials must not be replaced without --force");
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(tls.join("actor.key")).unwrap().permissions().mode();
+        assert_eq!(mode & 0o077, 0, "a key readable by others: {mode:o}");
+    }
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("tls");
+    for role in ["router", "learner", "actor", "observer"] {
+        let text = std::fs::read_to_string(shipped.join(format!("{role}.json5"))).unwrap();
+        let text = text.replace("/etc/unidex", dir.path().to_str().unwrap());
+        std::fs::write(dir.path().join(format!("{role}.json5")), text).unwrap();
+    }
+    let config = |role: &str| dir.path().join(format!("{role}.json5")).to_str().unwrap().to_owned();
+    let endpoint = format!("tls/127.0.0.1:{}", free_port());
+    let run = format!("tls{}", std::process::id());
+    let _router =
+        spawn(&["router", "--zenoh-config", &config("router"), "--listen", &endpoint], Read::Nothing);
+    let member = |role: &str, args: &[&str]| {
+        let mut all = vec![args[0], "--run", &run, "--mode", "client", "--zenoh-config"];
+        let (c, rest) = (config(role), &args[1..]);
+        all.push(&c);
+        all.extend(["--connect", &endpoint]);
+        all.extend(rest);
+        spawn(&all, if args[0] == "metrics" { Read::Stdout } else { Read::Nothing })
+    };
+    let _learner = member("learner", &["learner", "--preset", "smoke"]);
+    let _actor = member(
+        "actor",
+        &["actor", "--envs", "2", "--threads", "1", "--category", "box", "--max-objects", "1"],
+    );
+    let mut observer = member("observer", &["metrics", "--json", "--count", "3", "--timeout", "120"]);
+    assert!(observer.0.wait().unwrap().success(), "the observer did not get three metrics messages");
+    // An actor's certificate may not read metrics: none come within ten seconds.
+    let mut nosy = member("actor", &["metrics", "--json", "--count", "1", "--timeout", "10"]);
+    assert!(!nosy.0.wait().unwrap().success(), "an actor's certificate read the metrics");
+    // No certificate of its own: the router's handshake refuses it.
+    let mut stranger = zenoh::Config::default();
+    let ca = tls.join("ca.pem");
+    for (key, value) in [
+        ("mode", "\"client\"".to_owned()),
+        ("scouting/multicast/enabled", "false".to_owned()),
+        ("connect/endpoints", format!("[\"{endpoint}\"]")),
+        ("connect/timeout_ms", "3000".to_owned()),
+        ("connect/exit_on_failure", "true".to_owned()),
+        ("transport/link/tls/root_ca_certificate", format!("\"{}\"", ca.display())),
+    ] {
+        stranger.insert_json5(key, &value).unwrap();
+    }
+    assert!(zenoh::open(stranger).wait().is_err(), "a client without a certificate got in");
+}

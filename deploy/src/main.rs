@@ -93,6 +93,9 @@ enum Command {
         #[command(flatten)]
         net: cmd::roles::NetArgs,
     },
+    /// The credentials of a deployment: a CA and a TLS certificate per role (router, learner,
+    /// actor, observer), for the zenoh configurations in `deploy/tls/`.
+    Certs(cmd::certs::CertsArgs),
     /// Grasp dataset synthesis (§A): settle each object, optimise grasps, validate them in the
     /// simulator, write one .safetensors file per object and a manifest.json (resumable).
     Synth(cmd::synth::SynthArgs),
@@ -171,8 +174,10 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    restore_sigpipe();
     let cli = Cli::parse();
+    if !cli.command.talks_zenoh() {
+        restore_sigpipe();
+    }
     init_logging(&cli.log);
     let result = match cli.command {
         Command::Hand(c) => cmd::hand::run(c),
@@ -195,6 +200,7 @@ fn main() -> ExitCode {
         }
         Command::Router { net } => cmd::roles::router(&net),
         Command::Synth(args) => cmd::synth::run(&args),
+        Command::Certs(args) => cmd::certs::run(&args),
         Command::Metrics { run, net, json, csv, count, timeout } => {
             cmd::metrics::run(&run, &net, json, csv.as_ref(), count, timeout)
         }
@@ -224,11 +230,28 @@ fn init_logging(default: &str) {
         .init();
 }
 
+impl Command {
+    /// Whether the command holds network links. Those keep SIGPIPE ignored, as Rust sets it:
+    /// TLS writes a link with `writev`, which raises SIGPIPE when the peer is gone, and the
+    /// default action would kill a router, learner or actor whenever a peer dies.
+    fn talks_zenoh(&self) -> bool {
+        matches!(
+            self,
+            Self::Train { .. }
+                | Self::Learner { .. }
+                | Self::Actor { .. }
+                | Self::Router { .. }
+                | Self::Record { .. }
+                | Self::Metrics { .. }
+        )
+    }
+}
+
 /// `unidex objects list | head` should end quietly, as other command-line tools do: Rust
 /// ignores SIGPIPE by default, which turns a closed pipe into a panic on the next print.
 fn restore_sigpipe() {
     #[cfg(unix)]
-    // SAFETY: called first thing in `main`, before any other thread exists; SIG_DFL is a valid
+    // SAFETY: called at the start of `main`, before any other thread exists; SIG_DFL is a valid
     // disposition for SIGPIPE.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);

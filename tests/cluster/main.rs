@@ -56,13 +56,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Publish bad messages on every key of a run (what the intruder host runs).
-    Intrude {
-        #[arg(long)]
-        run: String,
-        #[arg(long)]
-        connect: String,
-    },
+    /// Connect to a run as a stranger or a misused member, publish bad messages, listen
+    /// (what the intruder host runs).
+    Intrude(intrude::Intrusion),
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -104,8 +100,8 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<bool> {
-    if let Some(Command::Intrude { run, connect }) = cli.command {
-        intrude::run(&run, &connect)?;
+    if let Some(Command::Intrude(i)) = cli.command {
+        intrude::run(&i)?;
         return Ok(true);
     }
     let names: Vec<&'static str> = match cli.scenario.as_str() {

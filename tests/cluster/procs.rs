@@ -58,6 +58,17 @@ impl Proc {
         matches!(self.child.try_wait(), Ok(None))
     }
 
+    /// How it ended (`None` while it runs): its exit code or the signal that killed it.
+    pub fn ended(&mut self) -> Option<String> {
+        use std::os::unix::process::ExitStatusExt;
+        let status = self.child.try_wait().ok()??;
+        Some(match (status.code(), status.signal()) {
+            (Some(code), _) => format!("exit code {code}"),
+            (None, Some(signal)) => format!("signal {signal}"),
+            _ => status.to_string(),
+        })
+    }
+
     /// Every log line so far, each with the time the harness first saw it (the log is polled
     /// every 50 ms, which bounds the error of every time taken from it).
     pub fn lines(&mut self) -> &[(Instant, String)] {

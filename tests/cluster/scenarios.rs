@@ -34,8 +34,15 @@ const ACTOR_FLAGS: [(&str, &str); 2] = [("--envs", "2"), ("--threads", "1")];
 const CONTINUED_UPDATES: u64 = 3;
 
 /// The scenarios, by name, in the order `all` runs them.
-pub const NAMES: [&str; 6] =
-    ["actor-kill", "link-cut", "lossy-link", "router-restart", "learner-restart", "bad-messages"];
+pub const NAMES: [&str; 7] = [
+    "actor-kill",
+    "link-cut",
+    "lossy-link",
+    "router-restart",
+    "learner-restart",
+    "bad-messages",
+    "no-credentials",
+];
 
 /// What the harness starts roles with: the binary, the units, where logs and state go.
 pub struct Plan {
@@ -97,11 +104,15 @@ pub fn run(plan: &Plan, name: &'static str) -> Outcome {
             "router-restart" => router_restart(&mut run, &mut o),
             "learner-restart" => learner_restart(&mut run, &mut o),
             "bad-messages" => bad_messages(&mut run, &mut o),
+            "no-credentials" => no_credentials(&mut run, &mut o),
             _ => unreachable!("names are checked by the caller"),
         }?;
         o.training_continued = run.continued(Instant::now())?;
-        let crashed: Vec<String> =
-            run.all_procs().filter_map(|p| (!p.killed && !p.alive()).then(|| p.name.clone())).collect();
+        let crashed: Vec<String> = run
+            .all_procs()
+            .filter(|p| !p.killed)
+            .filter_map(|p| p.ended().map(|how| format!("{} ({how})", p.name)))
+            .collect();
         o.details.insert("crashed".into(), json!(crashed));
         o.passed = checks
             && o.training_continued
@@ -138,8 +149,10 @@ impl<'p> Run<'p> {
     /// waits until every actor has contributed to the learner's updates.
     fn start(plan: &'p Plan, out: &Path) -> anyhow::Result<Self> {
         let cluster = Cluster::create(&HOSTS)?;
+        credentials(plan, &cluster, out)?;
         let router = start_router(plan, &cluster, out, "router")?;
         let learner = start_learner(plan, &cluster, out, "learner")?;
+        // `deploy/README.md`'s observer command.
         let monitor_cmd = vec![
             plan.unidex.display().to_string(),
             "metrics".into(),
@@ -147,8 +160,10 @@ impl<'p> Run<'p> {
             RUN.into(),
             "--mode".into(),
             "client".into(),
+            "--zenoh-config".into(),
+            etc(out).join("observer.json5").display().to_string(),
             "--connect".into(),
-            format!("tcp/{}:7447", cluster.host("router").addr),
+            router_endpoint(&cluster),
             "--json".into(),
         ];
         let watch = Watch::start(cluster.host("monitor"), &monitor_cmd, &out.join("monitor.log"))?;
@@ -208,6 +223,44 @@ impl<'p> Run<'p> {
     }
 }
 
+/// The scenario's `/etc/unidex`: the deployment's zenoh configurations and `tls/`.
+fn etc(out: &Path) -> PathBuf {
+    out.join("etc")
+}
+
+/// `tls/<router>:7447`.
+fn router_endpoint(cluster: &Cluster) -> String {
+    format!("tls/{}:7447", cluster.host("router").addr)
+}
+
+/// Makes the deployment's credentials with `unidex certs` (the router reached by its
+/// address) and puts `deploy/tls/`'s configurations beside them, their paths moved into the
+/// scenario's folder.
+fn credentials(plan: &Plan, cluster: &Cluster, out: &Path) -> anyhow::Result<()> {
+    make_certs(plan, &etc(out).join("tls"), &cluster.host("router").addr)?;
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("tls");
+    for entry in std::fs::read_dir(&shipped).with_context(|| format!("reading {}", shipped.display()))? {
+        let path = entry?.path();
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let name = path.file_name().context("a file name")?;
+        std::fs::write(etc(out).join(name), text.replace("/etc/unidex", &etc(out).display().to_string()))?;
+    }
+    Ok(())
+}
+
+/// `unidex certs --out DIR --host HOST`.
+fn make_certs(plan: &Plan, dir: &Path, host: &str) -> anyhow::Result<()> {
+    let status = std::process::Command::new(&plan.unidex)
+        .args(["certs", "--out"])
+        .arg(dir)
+        .args(["--host", host])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .context("running unidex certs")?;
+    anyhow::ensure!(status.success(), "unidex certs failed: {status}");
+    Ok(())
+}
+
 /// The unit words' host names, specifiers and paths for `host`'s instance `instance`.
 fn replacements<'a>(
     plan: &'a Plan,
@@ -221,6 +274,7 @@ fn replacements<'a>(
         ("router.lan", cluster.host("router").addr.clone()),
         // The scenario's own state: each learner starts fresh, and its restart finds it.
         ("/var/lib/unidex", out.join("state").display().to_string()),
+        ("/etc/unidex", etc(out).display().to_string()),
         ("%H", host.to_owned()),
         ("%i", instance.to_owned()),
     ]
@@ -439,23 +493,39 @@ fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     Ok(first == resumed + 1 && resumed <= old.u("version") && resumed + 5 >= old.u("version"))
 }
 
-/// Foreign, corrupt and old-schema messages on every key, from the intruder host.
-fn bad_messages(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
-    let before = run.watch.last().expect("steady");
-    let argv = vec![
+/// Starts the harness's `intrude` on the intruder host with `args`, and waits for it to end.
+fn intrude(run: &mut Run, name: &str, config: Option<&str>, args: &[&str]) -> anyhow::Result<Proc> {
+    let mut argv = vec![
         run.plan.harness.display().to_string(),
         "intrude".into(),
         "--run".into(),
         RUN.into(),
         "--connect".into(),
-        format!("tcp/{}:7447", run.cluster.host("router").addr),
+        router_endpoint(&run.cluster),
     ];
-    let mut intruder = Proc::start(run.cluster.host("intruder"), "intruder", &argv, &run.out)?;
-    let sent = Instant::now();
-    while intruder.alive() && sent.elapsed() < Duration::from_secs(30) {
+    if let Some(c) = config {
+        argv.extend(["--zenoh-config".into(), etc(&run.out).join(c).display().to_string()]);
+    }
+    argv.extend(args.iter().map(|a| (*a).to_owned()));
+    let mut p = Proc::start(run.cluster.host("intruder"), name, &argv, &run.out)?;
+    let started = Instant::now();
+    while p.alive() && started.elapsed() < Duration::from_secs(40) {
         std::thread::sleep(Duration::from_millis(100));
     }
-    let published = intruder.count("published ");
+    p.lines();
+    Ok(p)
+}
+
+/// Foreign, corrupt and old-schema messages on every key, from the intruder host holding
+/// members' credentials (a broken member): the learner's for `weights` and `metrics`, an
+/// actor's for `rollouts`. The receivers refuse them by their contents.
+fn bad_messages(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    let before = run.watch.last().expect("steady");
+    let sent = Instant::now();
+    let mut as_learner =
+        intrude(run, "intruder-learner", Some("learner.json5"), &["--publish", "weights,metrics"])?;
+    let mut as_actor = intrude(run, "intruder-actor", Some("actor.json5"), &["--publish", "rollouts"])?;
+    let published = as_learner.count("published ") + as_actor.count("published ");
     let kinds = crate::intrude::KINDS.len() as u64;
     let refused = run.watch.wait(sent, Duration::from_secs(60), "the learner's refusals", |s| {
         s.u("refused_messages") >= before.u("refused_messages") + kinds
@@ -463,8 +533,7 @@ fn bad_messages(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     std::thread::sleep(Duration::from_secs(2));
     let after = run.watch.last().expect("seen");
     let actors_refused: Vec<usize> = run.actors.iter_mut().map(|a| a.count("refused weights")).collect();
-    let monitor_log = std::fs::read_to_string(run.out.join("monitor.log")).unwrap_or_default();
-    let monitor_refused = monitor_log.matches("refused a metrics message").count();
+    let monitor_refused = monitor_refusals(run);
     o.recovery_s = 0.0;
     o.duplicate_steps =
         (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
@@ -483,4 +552,89 @@ fn bad_messages(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
         && learner_refused == kinds
         && actors_refused.iter().all(|&n| n == k)
         && monitor_refused == k)
+}
+
+/// The metrics messages the monitor refused so far.
+fn monitor_refusals(run: &Run) -> usize {
+    let log = std::fs::read_to_string(run.out.join("monitor.log")).unwrap_or_default();
+    log.matches("refused a metrics message").count()
+}
+
+/// Hosts without the run's credentials try to get in: with no certificate, with
+/// certificates of another CA, over plain TCP; and a member tries keys that are not its
+/// role's (an actor's certificate publishing weights and metrics, listening to metrics).
+fn no_credentials(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    let before = run.watch.last().expect("steady");
+    // A TLS client that trusts the router but has no certificate of its own.
+    let etc = etc(&run.out);
+    let ca = etc.join("tls/ca.pem");
+    std::fs::write(
+        etc.join("stranger.json5"),
+        format!("{{ transport: {{ link: {{ tls: {{ root_ca_certificate: \"{}\" }} }} }} }}", ca.display()),
+    )?;
+    // A whole other deployment's credentials.
+    make_certs(run.plan, &etc.join("other-tls"), &run.cluster.host("router").addr)?;
+    let other = std::fs::read_to_string(etc.join("actor.json5"))?.replace("/tls/", "/other-tls/");
+    std::fs::write(etc.join("other.json5"), other)?;
+    let listen = ["--publish", "rollouts,weights,metrics", "--listen-s", "3"];
+    let mut strangers = Vec::new();
+    for (name, config) in [("no-certificate", "stranger.json5"), ("other-ca", "other.json5")] {
+        let mut p = intrude(run, name, Some(config), &listen)?;
+        strangers.push((name, p.count("refused: ") == 1 && p.count("connected") == 0));
+    }
+    // Plain TCP: the router listens for TLS only.
+    let mut plain = {
+        let mut argv = vec![
+            run.plan.harness.display().to_string(),
+            "intrude".into(),
+            "--run".into(),
+            RUN.into(),
+            "--connect".into(),
+            format!("tcp/{}:7447", run.cluster.host("router").addr),
+        ];
+        argv.extend(listen.iter().map(|a| (*a).to_owned()));
+        let mut p = Proc::start(run.cluster.host("intruder"), "plain-tcp", &argv, &run.out)?;
+        let started = Instant::now();
+        while p.alive() && started.elapsed() < Duration::from_secs(40) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        p
+    };
+    strangers.push(("plain-tcp", plain.count("refused: ") == 1 && plain.count("connected") == 0));
+    // A member outside its role: its weights and metrics never reach anyone, and it hears
+    // no metrics (it may read weights: actors do).
+    let mut member = intrude(
+        run,
+        "actor-as-learner",
+        Some("actor.json5"),
+        &["--publish", "weights,metrics", "--listen-s", "3"],
+    )?;
+    let heard_metrics = member.lines().iter().find_map(|(_, l)| {
+        l.split("received ")
+            .nth(1)
+            .filter(|r| r.ends_with("/metrics"))
+            .and_then(|r| r.split(' ').next()?.parse::<u64>().ok())
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let actors_refused: usize = run.actors.iter_mut().map(|a| a.count("refused weights")).sum();
+    let monitor_refused = monitor_refusals(run);
+    let after = run.watch.last().expect("seen");
+    o.recovery_s = 0.0;
+    o.duplicate_steps =
+        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    let kept_out: Map<String, Value> = strangers.iter().map(|(n, ok)| ((*n).to_owned(), json!(ok))).collect();
+    o.details.extend([
+        ("strangers_refused".into(), Value::Object(kept_out)),
+        ("member_outside_role_connected".into(), json!(member.count("connected") == 1)),
+        ("member_heard_metrics".into(), json!(heard_metrics)),
+        ("bad_messages_that_reached_actors".into(), json!(actors_refused)),
+        ("bad_messages_that_reached_the_monitor".into(), json!(monitor_refused)),
+        ("learner_refused".into(), json!(after.u("refused_messages") - before.u("refused_messages"))),
+    ]);
+    Ok(strangers.iter().all(|(_, ok)| *ok)
+        && member.count("connected") == 1
+        && heard_metrics == Some(0)
+        && actors_refused == 0
+        && monitor_refused == 0
+        && after.u("refused_messages") == before.u("refused_messages"))
 }

@@ -1,6 +1,7 @@
 //! One module per subcommand family.
 
 pub mod bench;
+pub mod certs;
 pub mod env;
 pub mod hand;
 pub mod metrics;

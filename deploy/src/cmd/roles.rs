@@ -38,7 +38,8 @@ pub struct NetArgs {
     /// reconnects when a router comes back). `unidex router` is always `router`.
     #[arg(long, default_value = "peer")]
     mode: String,
-    /// A zenoh configuration file (JSON5), applied before the flags above.
+    /// A zenoh configuration file (JSON5), applied before the flags above: TLS and access
+    /// control for a deployment are in `deploy/tls/`.
     #[arg(long)]
     zenoh_config: Option<PathBuf>,
 }
@@ -61,8 +62,13 @@ impl NetArgs {
         };
         set("mode", self.mode.clone().into())?;
         set("scouting/multicast/enabled", false.into())?;
-        set("listen/endpoints", self.listen.clone().into())?;
-        set("connect/endpoints", self.connect.clone().into())?;
+        // Endpoints given as flags replace the file's; none given keeps the file's.
+        if !self.listen.is_empty() {
+            set("listen/endpoints", self.listen.clone().into())?;
+        }
+        if !self.connect.is_empty() {
+            set("connect/endpoints", self.connect.clone().into())?;
+        }
         // Keep retrying a router or learner that is not up yet or went away.
         set("connect/timeout_ms", (-1).into())?;
         set("connect/exit_on_failure", false.into())?;

@@ -20,6 +20,7 @@ use anyhow::{Context, anyhow};
 use unidex_common::env::{EpisodeStats, RewardTerms};
 use unidex_common::msg::{Keys, Losses, Metrics, RolloutChunk, WeightsMsg};
 use zenoh::Wait;
+use zenoh::handlers::RingChannel;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
@@ -31,6 +32,9 @@ use crate::{Ppo, PpoBatch, Rollout, gae};
 /// Evaluation episodes each judgement of the best checkpoint reads: about a minute of the
 /// `cpu` preset's 8 evaluation environments.
 pub const BEST_EVAL_WINDOW: u64 = 64;
+
+/// Chunks the learner holds while it updates; beyond it, the oldest are dropped.
+pub const CHUNK_QUEUE: usize = 1024;
 
 /// The best checkpoint's folder inside the checkpoint directory.
 pub const BEST_DIR: &str = "best";
@@ -364,14 +368,24 @@ pub fn run(
 ) -> anyhow::Result<u64> {
     let zerr = |e: zenoh::Error| anyhow!(e);
     let _token = session.liveliness().declare_token(keys.learner_token()).wait().map_err(zerr)?;
-    let chunks = session.declare_subscriber(keys.all_rollouts()).wait().map_err(zerr)?;
+    // A ring, not a FIFO: while an update runs, chunks wait here, and when they outrun the
+    // learner the oldest go (counted as lost by their sequence numbers). A FIFO that fills
+    // blocks zenoh's receiving task, and the router then closes the learner's link.
+    let chunks = session
+        .declare_subscriber(keys.all_rollouts())
+        .with(RingChannel::new(CHUNK_QUEUE))
+        .wait()
+        .map_err(zerr)?;
     let actors =
         session.liveliness().declare_subscriber(keys.all_actors()).history(true).wait().map_err(zerr)?;
     let block = CongestionControl::Block;
     let weights = session.declare_publisher(keys.weights()).congestion_control(block).wait().map_err(zerr)?;
     let metrics = session.declare_publisher(keys.metrics()).congestion_control(block).wait().map_err(zerr)?;
-    let publish_weights =
-        |t: &Trainer| -> anyhow::Result<()> { weights.put(t.weights()?).wait().map_err(zerr) };
+    let publish_weights = |t: &Trainer| -> anyhow::Result<()> {
+        let bytes = t.weights()?;
+        tracing::debug!(version = t.version(), bytes = bytes.len(), "weights out");
+        weights.put(bytes).wait().map_err(zerr)
+    };
     publish_weights(trainer)?;
     tracing::info!(version = trainer.version(), "weights published; waiting for rollouts");
     // A joining actor gets the current weights at once (below); this slow republish is the

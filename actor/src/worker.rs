@@ -5,7 +5,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use rand::SeedableRng;
@@ -62,7 +62,14 @@ pub struct WorkerStats {
     pub weights_taken: u64,
     /// Weights messages refused (undecodable, other schema/version, wrong shapes).
     pub weights_refused: u64,
+    /// Environment steps of the training environments.
+    pub env_steps: u64,
+    /// Time on the wire's side: encoding and publishing chunks, decoding and loading weights.
+    pub transport: Duration,
 }
+
+/// How often an actor logs its rate and the share of its time the wire takes.
+const REPORT_EVERY: Duration = Duration::from_secs(10);
 
 /// The policy an actor acts with: the network, its version and the configuration it came with.
 struct Acting {
@@ -133,16 +140,19 @@ pub fn run(
 
     let mut rng = ChaCha8Rng::seed_from_u64(env_params.seed ^ 0xac70);
     let mut features = FeatureCache::default();
+    let (mut last_report, mut reported) = (Instant::now(), stats.clone());
     while !stop.load(Ordering::Relaxed) && cfg.max_chunks.is_none_or(|m| stats.chunks < m) {
         // The newest weights. A version other than ours is taken even when lower: one
         // learner publishes per run, so a lower one is that learner restarted from an older
         // checkpoint, whose line the run now follows.
         while let Ok(Some(sample)) = weights.try_recv() {
+            let received = Instant::now();
             // Later weights are checked by their configuration's hash alone: equal hashes,
             // equal networks, so the configuration is parsed once, from the first weights.
             let newer = WeightsMsg::decode(&sample.payload().to_bytes()).map_err(Into::into).and_then(|w| {
                 if w.version != acting.version { take(&mut acting, &w).map(|()| true) } else { Ok(false) }
             });
+            stats.transport += received.elapsed();
             match newer {
                 Ok(true) => {
                     stats.weights_taken += 1;
@@ -160,8 +170,26 @@ pub fn run(
         let mut chunk =
             collect(envs, &acting, &mut features, ppo.horizon, &cfg.id, &mut rng, recorder.as_mut())?;
         (chunk.incarnation, chunk.seq) = (incarnation, stats.chunks);
-        publisher.put(chunk.encode()?).wait().map_err(zerr)?;
+        let sending = Instant::now();
+        let bytes = chunk.encode()?;
+        let chunk_bytes = bytes.len();
+        publisher.put(bytes).wait().map_err(zerr)?;
+        stats.transport += sending.elapsed();
         stats.chunks += 1;
+        stats.env_steps += chunk.samples() as u64;
+        if last_report.elapsed() >= REPORT_EVERY {
+            let (since, wall) = (stats.env_steps - reported.env_steps, last_report.elapsed().as_secs_f64());
+            let transport = (stats.transport - reported.transport).as_secs_f64();
+            tracing::info!(
+                actor = %cfg.id,
+                env_steps_per_s = (since as f64 / wall).round(),
+                transport_share = (transport / wall * 1e4).round() / 1e4,
+                chunk_bytes,
+                version = acting.version,
+                "rate"
+            );
+            (last_report, reported) = (Instant::now(), stats.clone());
+        }
     }
     if let Some(r) = recorder {
         let path = r.finish()?;

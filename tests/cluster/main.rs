@@ -40,7 +40,8 @@ struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
     /// A scenario (`actor-kill`, `link-cut`, `lossy-link`, `router-restart`,
-    /// `learner-restart`, `bad-messages`) or `all`.
+    /// `learner-restart`, `bad-messages`, `no-credentials`), `all` of those, or the load
+    /// measurements: `load-cpu`, `load-paper`, or `load` for both.
     #[arg(long, default_value = "all")]
     scenario: String,
     /// One JSON object per scenario on stdout.
@@ -106,9 +107,14 @@ fn run(cli: Cli) -> anyhow::Result<bool> {
     }
     let names: Vec<&'static str> = match cli.scenario.as_str() {
         "all" => scenarios::NAMES.to_vec(),
-        one => match scenarios::NAMES.iter().find(|n| **n == one) {
+        "load" => scenarios::LOADS.to_vec(),
+        one => match scenarios::NAMES.iter().chain(&scenarios::LOADS).find(|n| **n == one) {
             Some(n) => vec![*n],
-            None => bail!("no scenario {one:?}; they are {}", scenarios::NAMES.join(", ")),
+            None => bail!(
+                "no scenario {one:?}; they are {}, {} (or all, load)",
+                scenarios::NAMES.join(", "),
+                scenarios::LOADS.join(", ")
+            ),
         },
     };
     ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed)).context("installing the signal handler")?;

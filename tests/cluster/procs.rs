@@ -38,6 +38,8 @@ impl Proc {
             .stdout(out.try_clone()?)
             .stderr(out)
             .env("NO_COLOR", "1")
+            // The lines the load scenarios time the weights' broadcast with.
+            .env("RUST_LOG", "info,zenoh=warn,unidex_actor::worker=debug,unidex_learner::trainer=debug")
             // Its own process group: a Ctrl-C at the terminal reaches the harness, which
             // then stops every role itself.
             .process_group(0)
@@ -125,6 +127,12 @@ impl Drop for Proc {
 /// When a role logged `line`: the RFC 3339 time that begins every line of its log.
 pub fn logged_at(line: &str) -> Option<std::time::SystemTime> {
     humantime::parse_rfc3339_weak(line.split_whitespace().next()?.trim_end_matches('Z')).ok()
+}
+
+/// The number after `key=` in a log line (`share=0.25` → 0.25).
+pub fn field_f64(line: &str, key: &str) -> Option<f64> {
+    let at = line.find(&format!(" {key}="))? + key.len() + 2;
+    line[at..].split(|c: char| !(c.is_ascii_digit() || matches!(c, '.' | '-' | 'e'))).next()?.parse().ok()
 }
 
 /// The value of `key=` in a log line (`version=12` → 12).

@@ -9,7 +9,7 @@ use serde::Serialize;
 use serde_json::{Map, Value, json};
 
 use crate::hosts::Cluster;
-use crate::procs::{Proc, field, logged_at};
+use crate::procs::{Proc, field, field_f64, logged_at};
 use crate::units::Unit;
 use crate::watch::{Seen, Watch};
 
@@ -33,7 +33,7 @@ const ACTOR_FLAGS: [(&str, &str); 2] = [("--envs", "2"), ("--threads", "1")];
 /// continued.
 const CONTINUED_UPDATES: u64 = 3;
 
-/// The scenarios, by name, in the order `all` runs them.
+/// The fault scenarios, by name, in the order `all` runs them.
 pub const NAMES: [&str; 7] = [
     "actor-kill",
     "link-cut",
@@ -43,6 +43,23 @@ pub const NAMES: [&str; 7] = [
     "bad-messages",
     "no-credentials",
 ];
+
+/// The load measurements (`--scenario load` runs both): figures for `BENCHMARKS.md`, not
+/// tests, so `all` leaves them out. They pass when they measured; the targets are reported.
+pub const LOADS: [&str; 2] = ["load-cpu", "load-paper"];
+
+/// The `paper` preset's networks (so its weights and chunks are the paper's size) with a
+/// small update, which two cores can run while eight actors act: the load scenario measures
+/// the wire, not the learner's arithmetic (`BENCHMARKS.md` has that).
+const PAPER_LOAD_PPO: &str = r#"{"samples_per_update": 512, "epochs": 1, "minibatches": 1}"#;
+
+/// Actors started by the load scenarios beside the three every scenario has: eight in all.
+const MORE_ACTORS: [(&str, u32); 5] =
+    [("actor1", 2), ("actor2", 2), ("actor3", 2), ("actor1", 3), ("actor2", 3)];
+
+/// How long the load scenarios measure once every actor contributes: two of the actors'
+/// rate reports and more.
+const LOAD_WINDOW: Duration = Duration::from_secs(25);
 
 /// What the harness starts roles with: the binary, the units, where logs and state go.
 pub struct Plan {
@@ -87,7 +104,16 @@ pub struct Outcome {
 pub fn run(plan: &Plan, name: &'static str) -> Outcome {
     let out = plan.out.join(name);
     let result = std::fs::create_dir_all(&out).map_err(anyhow::Error::from).and_then(|()| {
-        let mut run = Run::start(plan, &out)?;
+        let paper_ppo = out.join("paper-sized.ppo.json");
+        let flags: Vec<(&str, &str)> = match name {
+            "load-cpu" => vec![("--preset", "cpu")],
+            "load-paper" => {
+                std::fs::write(&paper_ppo, PAPER_LOAD_PPO)?;
+                vec![("--preset", "paper"), ("--ppo", paper_ppo.to_str().context("a UTF-8 path")?)]
+            }
+            _ => LEARNER_FLAGS.to_vec(),
+        };
+        let mut run = Run::start(plan, &out, &flags)?;
         let mut o = Outcome {
             scenario: name,
             passed: false,
@@ -105,8 +131,10 @@ pub fn run(plan: &Plan, name: &'static str) -> Outcome {
             "learner-restart" => learner_restart(&mut run, &mut o),
             "bad-messages" => bad_messages(&mut run, &mut o),
             "no-credentials" => no_credentials(&mut run, &mut o),
+            "load-cpu" | "load-paper" => load(&mut run, &mut o),
             _ => unreachable!("names are checked by the caller"),
         }?;
+        let measured_only = LOADS.contains(&name);
         o.training_continued = run.continued(Instant::now())?;
         let crashed: Vec<String> = run
             .all_procs()
@@ -114,11 +142,11 @@ pub fn run(plan: &Plan, name: &'static str) -> Outcome {
             .filter_map(|p| p.ended().map(|how| format!("{} ({how})", p.name)))
             .collect();
         o.details.insert("crashed".into(), json!(crashed));
-        o.passed = checks
-            && o.training_continued
-            && crashed.is_empty()
-            && o.duplicate_steps == 0
-            && o.partial_chunks_used == 0;
+        // A load measurement on a shared machine may starve the learner: its rate is a
+        // figure there, not a condition.
+        let continued = o.training_continued || measured_only;
+        o.passed =
+            checks && continued && crashed.is_empty() && o.duplicate_steps == 0 && o.partial_chunks_used == 0;
         Ok(o)
     });
     result.unwrap_or_else(|e| Outcome {
@@ -147,11 +175,11 @@ struct Run<'p> {
 impl<'p> Run<'p> {
     /// Creates the hosts, starts router, learner, monitor and one actor per actor host, and
     /// waits until every actor has contributed to the learner's updates.
-    fn start(plan: &'p Plan, out: &Path) -> anyhow::Result<Self> {
+    fn start(plan: &'p Plan, out: &Path, learner_flags: &[(&str, &str)]) -> anyhow::Result<Self> {
         let cluster = Cluster::create(&HOSTS)?;
         credentials(plan, &cluster, out)?;
         let router = start_router(plan, &cluster, out, "router")?;
-        let learner = start_learner(plan, &cluster, out, "learner")?;
+        let learner = start_learner(plan, &cluster, out, "learner", learner_flags)?;
         // `deploy/README.md`'s observer command.
         let monitor_cmd = vec![
             plan.unidex.display().to_string(),
@@ -306,8 +334,14 @@ fn start_router(plan: &Plan, cluster: &Cluster, out: &Path, name: &str) -> anyho
     Ok(p)
 }
 
-fn start_learner(plan: &Plan, cluster: &Cluster, out: &Path, name: &str) -> anyhow::Result<Proc> {
-    let argv = command(plan, &plan.learner, cluster, out, "learner", "1", &LEARNER_FLAGS);
+fn start_learner(
+    plan: &Plan,
+    cluster: &Cluster,
+    out: &Path,
+    name: &str,
+    flags: &[(&str, &str)],
+) -> anyhow::Result<Proc> {
+    let argv = command(plan, &plan.learner, cluster, out, "learner", "1", flags);
     let mut p = Proc::start(cluster.host("learner"), name, &argv, out)?;
     p.wait_line("weights published", Duration::from_secs(60))?;
     Ok(p)
@@ -461,7 +495,7 @@ fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let crashed_at = Instant::now();
     std::thread::sleep(Duration::from_secs(2));
     let restarted = Instant::now();
-    run.learner = start_learner(run.plan, &run.cluster, &run.out, "learner-2")?;
+    run.learner = start_learner(run.plan, &run.cluster, &run.out, "learner-2", &LEARNER_FLAGS)?;
     let (_, line) = run.learner.wait_line("resumed", Duration::from_secs(10))?;
     let resumed = field(&line, "version").unwrap_or(0);
     let (_, line) = run.learner.wait_line(" update ", Duration::from_secs(120))?;
@@ -637,4 +671,100 @@ fn no_credentials(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
         && actors_refused == 0
         && monitor_refused == 0
         && after.u("refused_messages") == before.u("refused_messages"))
+}
+
+/// Eight actors over the three actor hosts: the learner's rate against the sum of the actors'
+/// own, each actor's share of time on the wire, and the weights' broadcast latency (learner
+/// publishes → each actor acts with them).
+fn load(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
+    for (host, instance) in MORE_ACTORS {
+        run.start_actor(host, instance)?;
+    }
+    let ids = run.actor_ids();
+    let n = ids.len() as u64;
+    let started = Instant::now();
+    run.watch.wait(started, Duration::from_secs(240), "all eight actors contributing", |s| {
+        s.u("actors") == n && ids.iter().all(|a| s.chunks_of(a) > 0)
+    })?;
+    o.recovery_s = 0.0;
+    let t0 = Instant::now();
+    let first = run.watch.wait(t0, Duration::from_secs(120), "an update in the window", |_| true)?;
+    std::thread::sleep(LOAD_WINDOW);
+    let last = run.watch.last().expect("seen");
+    let wall = last.m["wall_s"].as_f64().unwrap_or(0.0) - first.m["wall_s"].as_f64().unwrap_or(0.0);
+    let learner_rate = (last.u("env_steps") - first.u("env_steps")) as f64 / wall.max(1e-9);
+    // Each actor's last rate report in the window.
+    let mut rates = Vec::new();
+    for a in &mut run.actors {
+        let line =
+            a.lines().iter().rev().find(|(at, l)| *at >= t0 && l.contains(" rate ")).map(|(_, l)| l.clone());
+        if let Some(l) = line {
+            let get = |k| field_f64(&l, k).unwrap_or(f64::NAN);
+            rates.push((get("env_steps_per_s"), get("transport_share"), get("chunk_bytes")));
+        }
+    }
+    let latencies = broadcast_latencies(run, t0);
+    let pct = |v: &[f64], q: f64| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(f64::NAN)
+    };
+    let shares: Vec<f64> = rates.iter().map(|r| r.1).collect();
+    let actors_rate: f64 = rates.iter().map(|r| r.0).sum();
+    let weights_bytes = run
+        .learner
+        .lines()
+        .iter()
+        .rev()
+        .find_map(|(_, l)| l.contains("weights out").then(|| field(l, "bytes")).flatten());
+    let after = run.watch.last().expect("seen");
+    o.duplicate_steps = after.u("duplicate_chunks") * run.samples_per_chunk();
+    o.details.extend([
+        ("actors".into(), json!(n)),
+        ("actors_reporting".into(), json!(rates.len())),
+        ("learner_env_steps_per_s".into(), json!(learner_rate.round())),
+        ("actors_env_steps_per_s_sum".into(), json!(actors_rate.round())),
+        ("transport_share_median".into(), json!(pct(&shares, 0.5))),
+        ("transport_share_max".into(), json!(pct(&shares, 1.0))),
+        ("weights_latency_ms_p50".into(), json!(pct(&latencies, 0.5).round())),
+        ("weights_latency_ms_p95".into(), json!(pct(&latencies, 0.95).round())),
+        ("weights_latency_samples".into(), json!(latencies.len())),
+        ("weights_bytes".into(), json!(weights_bytes)),
+        ("chunk_bytes".into(), json!(rates.first().map(|r| r.2))),
+        ("stale_chunks".into(), json!(after.u("stale_chunks"))),
+        ("window_s".into(), json!(secs(LOAD_WINDOW))),
+    ]);
+    o.details.extend([
+        ("lost_chunks".into(), json!(after.u("lost_chunks"))),
+        ("meets_transport_target".into(), json!(pct(&shares, 1.0) < 0.03)),
+        ("meets_latency_target".into(), json!(pct(&latencies, 0.5) < 100.0)),
+    ]);
+    Ok(rates.len() as u64 == n && !latencies.is_empty())
+}
+
+/// Milliseconds from the learner publishing a version ("weights out") to each actor acting
+/// with it ("weights taken"), for the versions published after `since`, by the logs' clocks.
+fn broadcast_latencies(run: &mut Run, since: Instant) -> Vec<f64> {
+    let mut out_at = std::collections::BTreeMap::new();
+    for (at, l) in run.learner.lines() {
+        if *at >= since
+            && l.contains("weights out")
+            && let (Some(v), Some(t)) = (field(l, "version"), logged_at(l))
+        {
+            out_at.entry(v).or_insert(t);
+        }
+    }
+    let mut ms = Vec::new();
+    for a in &mut run.actors {
+        for (_, l) in a.lines() {
+            if l.contains("weights taken")
+                && let (Some(v), Some(t)) = (field(l, "version"), logged_at(l))
+                && let Some(out) = out_at.get(&v)
+                && let Ok(d) = t.duration_since(*out)
+            {
+                ms.push(d.as_secs_f64() * 1e3);
+            }
+        }
+    }
+    ms
 }

@@ -20,10 +20,20 @@ pub struct Counters {
     /// holds (`null` until a window has a success).
     #[serde(default)]
     pub best_eval_success: Option<f64>,
-    /// The last chunk sequence number seen from each actor process (`<actor>/<incarnation>`
-    /// in hex): a chunk seen before the checkpoint is not trained on again after a resume.
+    /// The newest chunk taken from each actor id: a chunk seen before the checkpoint is not
+    /// trained on again after a resume. One entry per id (its newest process), so the map
+    /// grows with the actors' names, not with their restarts.
     #[serde(default)]
-    pub last_seq: std::collections::BTreeMap<String, u64>,
+    pub last_chunk: std::collections::BTreeMap<String, LastChunk>,
+}
+
+/// Where one actor id's chunk sequence stands.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LastChunk {
+    /// The actor process's incarnation.
+    pub incarnation: u64,
+    /// Its newest chunk's sequence number.
+    pub seq: u64,
 }
 
 /// What `state.json` holds: the preset's name and the configuration's hash (for people and
@@ -111,7 +121,7 @@ mod tests {
             counters: Counters {
                 env_steps: 42,
                 best_eval_success: Some(0.75),
-                last_seq: [("a1/00000000000000ff".to_owned(), 9)].into(),
+                last_chunk: [("a1".to_owned(), LastChunk { incarnation: 0xff, seq: 9 })].into(),
             },
             weights: vec![1, 2, 3],
             optimizer: vec![4],

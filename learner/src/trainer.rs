@@ -24,7 +24,7 @@ use zenoh::handlers::RingChannel;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
-use crate::checkpoint::{Checkpoint, Counters};
+use crate::checkpoint::{Checkpoint, Counters, LastChunk};
 use unidex_common::policy::{PolicyDims, PpoConfig, math_pool};
 
 use crate::{Ppo, PpoBatch, Rollout, gae};
@@ -33,7 +33,9 @@ use crate::{Ppo, PpoBatch, Rollout, gae};
 /// `cpu` preset's 8 evaluation environments.
 pub const BEST_EVAL_WINDOW: u64 = 64;
 
-/// Chunks the learner holds while it updates; beyond it, the oldest are dropped.
+/// Chunks the learner holds while it updates; beyond it, the oldest are dropped. A count, not
+/// bytes: 25 MB of 2-env `cpu` chunks (25 KB each), and more as chunks grow with `--envs` and
+/// the cloud size.
 pub const CHUNK_QUEUE: usize = 1024;
 
 /// The best checkpoint's folder inside the checkpoint directory.
@@ -153,20 +155,22 @@ impl Trainer {
                 return;
             }
         };
-        let source = format!("{}/{:016x}", chunk.actor, chunk.incarnation);
-        match self.counters.last_seq.get(&source) {
-            Some(&last) if chunk.seq <= last => {
+        let next = LastChunk { incarnation: chunk.incarnation, seq: chunk.seq };
+        // Another incarnation under the id is a restarted actor: a new sequence begins.
+        match self.counters.last_chunk.get(&chunk.actor) {
+            Some(last) if last.incarnation == next.incarnation && next.seq <= last.seq => {
                 self.duplicates += 1;
-                tracing::warn!(%source, seq = chunk.seq, last, "a chunk seen before was dropped");
+                tracing::warn!(actor = %chunk.actor, seq = next.seq, last = last.seq, "a chunk seen before was dropped");
                 return;
             }
-            Some(&last) if chunk.seq > last + 1 => {
-                self.lost += chunk.seq - last - 1;
-                tracing::info!(%source, lost = chunk.seq - last - 1, "chunks lost on the way");
+            Some(last) if last.incarnation == next.incarnation && next.seq > last.seq + 1 => {
+                let lost = next.seq - last.seq - 1;
+                self.lost += lost;
+                tracing::info!(actor = %chunk.actor, lost, "chunks lost on the way");
             }
             _ => {}
         }
-        self.counters.last_seq.insert(source, chunk.seq);
+        self.counters.last_chunk.insert(chunk.actor.clone(), next);
         let window = self.version().saturating_sub(self.cfg.max_staleness)..=self.version();
         if !window.contains(&chunk.policy_version) {
             self.stale += 1;
@@ -500,7 +504,7 @@ mod tests {
         t.offer(&chunk("a", 2, 0, 0));
         assert_eq!((t.pending.len(), t.duplicates, t.lost), (3, 2, 2));
         assert_eq!(t.chunks_by_actor["a"], 3);
-        assert_eq!(t.counters.last_seq["a/0000000000000001"], 3);
+        assert_eq!(t.counters.last_chunk["a"], LastChunk { incarnation: 2, seq: 0 });
     }
 
     #[test]

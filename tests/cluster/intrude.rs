@@ -94,7 +94,8 @@ pub fn run(i: &Intrusion) -> anyhow::Result<()> {
 
 /// A message of `kind` for a key whose messages are `schema` (JSON or safetensors).
 fn message(kind: &str, schema: &str, json: bool) -> anyhow::Result<Vec<u8>> {
-    let old = (SCHEMA_VERSION - 1).to_string();
+    // Older than any version a reader still takes (metrics read version 2 too).
+    let old = (SCHEMA_VERSION - 2).to_string();
     Ok(match (kind, json) {
         ("foreign", _) => br#"{"schema":"someone.else","schema_version":1}"#.to_vec(),
         // A message cut off in the middle, as a killed writer leaves it.

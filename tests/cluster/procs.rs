@@ -108,6 +108,7 @@ impl Proc {
                 self.name,
                 self.log.display()
             );
+            anyhow::ensure!(!crate::stopping(), "interrupted");
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -135,8 +136,7 @@ pub fn field_f64(line: &str, key: &str) -> Option<f64> {
     line[at..].split(|c: char| !(c.is_ascii_digit() || matches!(c, '.' | '-' | 'e'))).next()?.parse().ok()
 }
 
-/// The value of `key=` in a log line (`version=12` → 12).
+/// The whole number after `key=` in a log line (`version=12` → 12).
 pub fn field(line: &str, key: &str) -> Option<u64> {
-    let at = line.find(&format!(" {key}="))? + key.len() + 2;
-    line[at..].split(|c: char| !c.is_ascii_digit()).next()?.parse().ok()
+    field_f64(line, key).filter(|v| v.fract() == 0.0 && *v >= 0.0).map(|v| v as u64)
 }

@@ -26,8 +26,12 @@ const RUN: &str = "main";
 /// `smoke` networks and two environments on one thread per actor. Everything else is the
 /// units' own.
 const LEARNER_FLAGS: [(&str, &str); 2] = [("--preset", "smoke"), ("--checkpoint-every", "5")];
-const ACTOR_ENVS: usize = 2;
-const ACTOR_FLAGS: [(&str, &str); 2] = [("--envs", "2"), ("--threads", "1")];
+const ACTOR_ENVS: &str = "2";
+const ACTOR_FLAGS: [(&str, &str); 2] = [("--envs", ACTOR_ENVS), ("--threads", "1")];
+
+/// How long a fault scenario waits for anything (steady state, recovery, further updates).
+/// All of them take seconds; this bounds a whole run on a machine where something is wrong.
+const PATIENCE: Duration = Duration::from_secs(60);
 
 /// Updates every live actor must contribute to after a fault for training to count as
 /// continued.
@@ -114,15 +118,7 @@ pub fn run(plan: &Plan, name: &'static str) -> Outcome {
             _ => LEARNER_FLAGS.to_vec(),
         };
         let mut run = Run::start(plan, &out, &flags)?;
-        let mut o = Outcome {
-            scenario: name,
-            passed: false,
-            training_continued: false,
-            duplicate_steps: 0,
-            partial_chunks_used: 0,
-            recovery_s: f64::NAN,
-            details: Map::new(),
-        };
+        let mut o = Outcome::new(name);
         let checks = match name {
             "actor-kill" => actor_kill(&mut run, &mut o),
             "link-cut" => link_cut(&mut run, &mut o),
@@ -149,15 +145,26 @@ pub fn run(plan: &Plan, name: &'static str) -> Outcome {
             checks && continued && crashed.is_empty() && o.duplicate_steps == 0 && o.partial_chunks_used == 0;
         Ok(o)
     });
-    result.unwrap_or_else(|e| Outcome {
-        scenario: name,
-        passed: false,
-        training_continued: false,
-        duplicate_steps: 0,
-        partial_chunks_used: 0,
-        recovery_s: f64::NAN,
-        details: [("error".to_owned(), json!(format!("{e:#}")))].into_iter().collect(),
+    result.unwrap_or_else(|e| {
+        let mut o = Outcome::new(name);
+        o.details.insert("error".into(), json!(format!("{e:#}")));
+        o
     })
+}
+
+impl Outcome {
+    /// Nothing measured yet, nothing passed.
+    fn new(scenario: &'static str) -> Self {
+        Self {
+            scenario,
+            passed: false,
+            training_continued: false,
+            duplicate_steps: 0,
+            partial_chunks_used: 0,
+            recovery_s: f64::NAN,
+            details: Map::new(),
+        }
+    }
 }
 
 /// A cluster with its roles up and the run steady.
@@ -202,7 +209,7 @@ impl<'p> Run<'p> {
         let ids = run.actor_ids();
         run.watch.wait(
             Instant::now() - Duration::from_secs(3600),
-            Duration::from_secs(240),
+            PATIENCE,
             "every actor contributing",
             |s| {
                 s.u("actors") == ids.len() as u64
@@ -237,17 +244,19 @@ impl<'p> Run<'p> {
     fn continued(&mut self, since: Instant) -> anyhow::Result<bool> {
         let Some(start) = self.watch.last() else { return Ok(false) };
         let ids = self.actor_ids();
-        let done =
-            self.watch.wait(since, Duration::from_secs(120), "further updates from every actor", |s| {
-                s.u("updates") >= start.u("updates") + CONTINUED_UPDATES
-                    && ids.iter().all(|a| s.chunks_of(a) > start.chunks_of(a))
-            });
+        let done = self.watch.wait(since, PATIENCE, "further updates from every actor", |s| {
+            s.u("updates") >= start.u("updates") + CONTINUED_UPDATES
+                && ids.iter().all(|a| s.chunks_of(a) > start.chunks_of(a))
+        });
         Ok(done.is_ok())
     }
 
-    /// Samples in one actor's chunk.
-    fn samples_per_chunk(&self) -> u64 {
-        (ACTOR_ENVS * unidex_common::policy::PpoConfig::smoke().horizon) as u64
+    /// Rollout steps in the chunks the learner dropped as seen before, from `before` to
+    /// `after` (every preset's horizon is the default 8).
+    fn duplicate_steps(&self, before: &Seen, after: &Seen) -> u64 {
+        let per_chunk = ACTOR_ENVS.parse::<u64>().expect("a number")
+            * unidex_common::policy::PpoConfig::default().horizon as u64;
+        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * per_chunk
     }
 }
 
@@ -278,14 +287,17 @@ fn credentials(plan: &Plan, cluster: &Cluster, out: &Path) -> anyhow::Result<()>
 
 /// `unidex certs --out DIR --host HOST`.
 fn make_certs(plan: &Plan, dir: &Path, host: &str) -> anyhow::Result<()> {
-    let status = std::process::Command::new(&plan.unidex)
+    let out = std::process::Command::new(&plan.unidex)
         .args(["certs", "--out"])
         .arg(dir)
         .args(["--host", host])
-        .stderr(std::process::Stdio::null())
-        .status()
+        .output()
         .context("running unidex certs")?;
-    anyhow::ensure!(status.success(), "unidex certs failed: {status}");
+    anyhow::ensure!(
+        out.status.success(),
+        "unidex certs failed: {}",
+        String::from_utf8_lossy(&out.stderr).trim()
+    );
     Ok(())
 }
 
@@ -373,14 +385,11 @@ fn actor_kill(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let (joined, acted) =
         (logged_at(&waiting).context("a log time")?, logged_at(&line).context("a log time")?);
     let newest = run.watch.all().iter().rev().find(|s| s.wall <= joined).map_or(0, |s| s.u("version"));
-    let back = run
-        .watch
-        .wait(acting, Duration::from_secs(120), "the new actor's chunks", |s| s.chunks_of("actor1-2") > 0)?;
+    let back = run.watch.wait(acting, PATIENCE, "the new actor's chunks", |s| s.chunks_of("actor1-2") > 0)?;
     let gap = run.watch.longest_gap(killed_at);
     let after = run.watch.last().expect("seen");
     o.recovery_s = secs(back.at - started);
-    o.duplicate_steps =
-        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&before, &after);
     let join_to_acting = secs(acted.duration_since(joined).unwrap_or_default());
     o.details.extend([
         ("join_to_acting_s".into(), json!(join_to_acting)),
@@ -414,12 +423,10 @@ fn link_cut(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     run.cluster.set_link("actor1", true)?;
     let up = Instant::now();
     let at_up = during.chunks_of(a);
-    let back =
-        run.watch.wait(up, Duration::from_secs(120), "the cut actor's chunks", |s| s.chunks_of(a) > at_up)?;
+    let back = run.watch.wait(up, PATIENCE, "the cut actor's chunks", |s| s.chunks_of(a) > at_up)?;
     o.recovery_s = secs(back.at - up);
     let after = run.watch.last().expect("seen");
-    o.duplicate_steps =
-        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&before, &after);
     o.details.extend([
         ("updates_while_cut".into(), json!(during.u("updates") - before.u("updates"))),
         ("lost_chunks".into(), json!(after.u("lost_chunks") - before.u("lost_chunks"))),
@@ -440,13 +447,10 @@ fn lossy_link(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     run.cluster.repair("actor2")?;
     let clear = Instant::now();
     let at_clear = during.chunks_of(a);
-    let back = run
-        .watch
-        .wait(clear, Duration::from_secs(120), "the lossy actor's chunks", |s| s.chunks_of(a) > at_clear)?;
+    let back = run.watch.wait(clear, PATIENCE, "the lossy actor's chunks", |s| s.chunks_of(a) > at_clear)?;
     o.recovery_s = secs(back.at - clear);
     let after = run.watch.last().expect("seen");
-    o.duplicate_steps =
-        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&before, &after);
     let through = during.chunks_of(a) - before.chunks_of(a);
     o.details.extend([
         ("chunks_through_lossy_link".into(), json!(through)),
@@ -464,14 +468,12 @@ fn router_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let up = Instant::now();
     run.router = start_router(run.plan, &run.cluster, &run.out, "router-2")?;
     let ids = run.actor_ids();
-    let back =
-        run.watch.wait(up, Duration::from_secs(120), "every actor's chunks after the restart", |s| {
-            s.u("updates") > before.u("updates") && ids.iter().all(|a| s.chunks_of(a) > before.chunks_of(a))
-        })?;
+    let back = run.watch.wait(up, PATIENCE, "every actor's chunks after the restart", |s| {
+        s.u("updates") > before.u("updates") && ids.iter().all(|a| s.chunks_of(a) > before.chunks_of(a))
+    })?;
     o.recovery_s = secs(back.at - up);
     let after = run.watch.last().expect("seen");
-    o.duplicate_steps =
-        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&before, &after);
     o.details.extend([
         ("lost_chunks".into(), json!(after.u("lost_chunks") - before.u("lost_chunks"))),
         ("version_before".into(), json!(before.u("version"))),
@@ -484,12 +486,9 @@ fn router_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
 /// checkpoint it finds).
 fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     // Past a checkpoint (every 5 updates), so there is one to resume.
-    run.watch.wait(
-        Instant::now() - Duration::from_secs(3600),
-        Duration::from_secs(120),
-        "a checkpoint",
-        |s| s.u("updates") >= 6,
-    )?;
+    run.watch.wait(Instant::now() - Duration::from_secs(3600), PATIENCE, "a checkpoint", |s| {
+        s.u("updates") >= 6
+    })?;
     let before = run.watch.last().expect("steady");
     run.learner.kill();
     let crashed_at = Instant::now();
@@ -498,24 +497,19 @@ fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     run.learner = start_learner(run.plan, &run.cluster, &run.out, "learner-2", &LEARNER_FLAGS)?;
     let (_, line) = run.learner.wait_line("resumed", Duration::from_secs(10))?;
     let resumed = field(&line, "version").unwrap_or(0);
-    let (_, line) = run.learner.wait_line(" update ", Duration::from_secs(120))?;
+    let (_, line) = run.learner.wait_line(" update ", PATIENCE)?;
     let first = field(&line, "version").unwrap_or(0);
     let ids = run.actor_ids();
     // The new learner's counters start from zero: its first messages are the ones with
     // chunks from every actor and a version past the resumed one.
-    let back = run.watch.wait(
-        restarted,
-        Duration::from_secs(120),
-        "every actor's chunks at the new learner",
-        |s| s.u("version") > resumed && ids.iter().all(|a| s.chunks_of(a) > 0),
-    )?;
+    let back = run.watch.wait(restarted, PATIENCE, "every actor's chunks at the new learner", |s| {
+        s.u("version") > resumed && ids.iter().all(|a| s.chunks_of(a) > 0)
+    })?;
     o.recovery_s = secs(back.at - restarted);
     let after = run.watch.last().expect("seen");
     // Duplicates the old learner dropped before it died, and all the new one dropped.
     let old = newest_before(&run.watch, crashed_at).expect("seen");
-    o.duplicate_steps = (old.u("duplicate_chunks") - before.u("duplicate_chunks")
-        + after.u("duplicate_chunks"))
-        * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&before, &old) + run.duplicate_steps(&Seen::empty(), &after);
     o.details.extend([
         ("version_at_crash".into(), json!(old.u("version"))),
         ("version_resumed".into(), json!(resumed)),
@@ -527,15 +521,22 @@ fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     Ok(first == resumed + 1 && resumed <= old.u("version") && resumed + 5 >= old.u("version"))
 }
 
-/// Starts the harness's `intrude` on the intruder host with `args`, and waits for it to end.
-fn intrude(run: &mut Run, name: &str, config: Option<&str>, args: &[&str]) -> anyhow::Result<Proc> {
+/// Starts the harness's `intrude` on the intruder host with `args`, reaching the router at
+/// its TLS endpoint (or `endpoint`), and waits for it to end.
+fn intrude(
+    run: &mut Run,
+    name: &str,
+    endpoint: Option<String>,
+    config: Option<&str>,
+    args: &[&str],
+) -> anyhow::Result<Proc> {
     let mut argv = vec![
         run.plan.harness.display().to_string(),
         "intrude".into(),
         "--run".into(),
         RUN.into(),
         "--connect".into(),
-        router_endpoint(&run.cluster),
+        endpoint.unwrap_or_else(|| router_endpoint(&run.cluster)),
     ];
     if let Some(c) = config {
         argv.extend(["--zenoh-config".into(), etc(&run.out).join(c).display().to_string()]);
@@ -557,11 +558,11 @@ fn bad_messages(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let before = run.watch.last().expect("steady");
     let sent = Instant::now();
     let mut as_learner =
-        intrude(run, "intruder-learner", Some("learner.json5"), &["--publish", "weights,metrics"])?;
-    let mut as_actor = intrude(run, "intruder-actor", Some("actor.json5"), &["--publish", "rollouts"])?;
+        intrude(run, "intruder-learner", None, Some("learner.json5"), &["--publish", "weights,metrics"])?;
+    let mut as_actor = intrude(run, "intruder-actor", None, Some("actor.json5"), &["--publish", "rollouts"])?;
     let published = as_learner.count("published ") + as_actor.count("published ");
     let kinds = crate::intrude::KINDS.len() as u64;
-    let refused = run.watch.wait(sent, Duration::from_secs(60), "the learner's refusals", |s| {
+    let refused = run.watch.wait(sent, PATIENCE, "the learner's refusals", |s| {
         s.u("refused_messages") >= before.u("refused_messages") + kinds
     });
     std::thread::sleep(Duration::from_secs(2));
@@ -569,8 +570,7 @@ fn bad_messages(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let actors_refused: Vec<usize> = run.actors.iter_mut().map(|a| a.count("refused weights")).collect();
     let monitor_refused = monitor_refusals(run);
     o.recovery_s = 0.0;
-    o.duplicate_steps =
-        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&before, &after);
     let learner_refused = after.u("refused_messages") - before.u("refused_messages");
     // The bad rollout messages (one of them a chunk cut in half) that were not refused.
     o.partial_chunks_used = kinds.saturating_sub(learner_refused);
@@ -608,38 +608,28 @@ fn no_credentials(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     )?;
     // A whole other deployment's credentials.
     make_certs(run.plan, &etc.join("other-tls"), &run.cluster.host("router").addr)?;
-    let other = std::fs::read_to_string(etc.join("actor.json5"))?.replace("/tls/", "/other-tls/");
+    // Its own certificate from the other CA; it trusts ours, so the router is the one refusing.
+    let other = std::fs::read_to_string(etc.join("actor.json5"))?.replace("/tls/actor.", "/other-tls/actor.");
     std::fs::write(etc.join("other.json5"), other)?;
     let listen = ["--publish", "rollouts,weights,metrics", "--listen-s", "3"];
     let mut strangers = Vec::new();
-    for (name, config) in [("no-certificate", "stranger.json5"), ("other-ca", "other.json5")] {
-        let mut p = intrude(run, name, Some(config), &listen)?;
+    // Plain TCP as the third: the router listens for TLS only.
+    let tcp = format!("tcp/{}:7447", run.cluster.host("router").addr);
+    let tries = [
+        ("no-certificate", None, Some("stranger.json5")),
+        ("other-ca", None, Some("other.json5")),
+        ("plain-tcp", Some(tcp), None),
+    ];
+    for (name, endpoint, config) in tries {
+        let mut p = intrude(run, name, endpoint, config, &listen)?;
         strangers.push((name, p.count("refused: ") == 1 && p.count("connected") == 0));
     }
-    // Plain TCP: the router listens for TLS only.
-    let mut plain = {
-        let mut argv = vec![
-            run.plan.harness.display().to_string(),
-            "intrude".into(),
-            "--run".into(),
-            RUN.into(),
-            "--connect".into(),
-            format!("tcp/{}:7447", run.cluster.host("router").addr),
-        ];
-        argv.extend(listen.iter().map(|a| (*a).to_owned()));
-        let mut p = Proc::start(run.cluster.host("intruder"), "plain-tcp", &argv, &run.out)?;
-        let started = Instant::now();
-        while p.alive() && started.elapsed() < Duration::from_secs(40) {
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        p
-    };
-    strangers.push(("plain-tcp", plain.count("refused: ") == 1 && plain.count("connected") == 0));
     // A member outside its role: its weights and metrics never reach anyone, and it hears
     // no metrics (it may read weights: actors do).
     let mut member = intrude(
         run,
         "actor-as-learner",
+        None,
         Some("actor.json5"),
         &["--publish", "weights,metrics", "--listen-s", "3"],
     )?;
@@ -654,8 +644,7 @@ fn no_credentials(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let monitor_refused = monitor_refusals(run);
     let after = run.watch.last().expect("seen");
     o.recovery_s = 0.0;
-    o.duplicate_steps =
-        (after.u("duplicate_chunks") - before.u("duplicate_chunks")) * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&before, &after);
     let kept_out: Map<String, Value> = strangers.iter().map(|(n, ok)| ((*n).to_owned(), json!(ok))).collect();
     o.details.extend([
         ("strangers_refused".into(), Value::Object(kept_out)),
@@ -718,7 +707,7 @@ fn load(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
         .rev()
         .find_map(|(_, l)| l.contains("weights out").then(|| field(l, "bytes")).flatten());
     let after = run.watch.last().expect("seen");
-    o.duplicate_steps = after.u("duplicate_chunks") * run.samples_per_chunk();
+    o.duplicate_steps = run.duplicate_steps(&Seen::empty(), &after);
     o.details.extend([
         ("actors".into(), json!(n)),
         ("actors_reporting".into(), json!(rates.len())),

@@ -23,6 +23,11 @@ pub struct Seen {
 }
 
 impl Seen {
+    /// A message with no fields: every counter 0, as a fresh learner's start.
+    pub fn empty() -> Self {
+        Self { at: Instant::now(), wall: std::time::SystemTime::now(), m: Value::Null }
+    }
+
     /// An unsigned field (0 if absent).
     pub fn u(&self, key: &str) -> u64 {
         self.m[key].as_u64().unwrap_or(0)

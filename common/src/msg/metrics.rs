@@ -6,6 +6,9 @@ use super::{MsgError, SCHEMA_VERSION};
 
 const SCHEMA: &str = "unidex.metrics";
 
+/// The oldest metrics version still read: version 3 only added fields, which default.
+const READABLE_SINCE: u32 = 2;
+
 /// What the learner publishes after every update on `unidex/<run>/metrics`. Plain JSON so any
 /// zenoh client can read it; `schema` and `schema_version` as in every message.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -61,10 +64,15 @@ pub struct Metrics {
     /// Messages refused (wrong schema or version, undecodable, non-finite).
     pub refused_messages: u64,
     /// Chunks dropped because their actor process's sequence number was seen already.
+    /// Added in schema version 3 (absent, read as 0, in version 2's).
+    #[serde(default)]
     pub duplicate_chunks: u64,
-    /// Chunks that gaps in the actors' sequence numbers say never arrived.
+    /// Chunks that gaps in the actors' sequence numbers say the learner never took: lost on
+    /// the way, dropped from its queue, or (after a resume) taken by the learner that died.
+    #[serde(default)]
     pub lost_chunks: u64,
     /// Chunks taken (trained on or waiting for the next update), by actor id.
+    #[serde(default)]
     pub chunks_by_actor: std::collections::BTreeMap<String, u64>,
 }
 
@@ -104,7 +112,9 @@ impl Metrics {
             return Err(MsgError::Foreign { expected: SCHEMA, found });
         }
         let version = head.schema_version.unwrap_or_default();
-        if version != SCHEMA_VERSION {
+        // Version 2 differs only by lacking fields that default, so the learning curves of
+        // runs written before version 3 still plot.
+        if !(READABLE_SINCE..=SCHEMA_VERSION).contains(&version) {
             return Err(MsgError::Version {
                 schema: SCHEMA,
                 found: version.to_string(),
@@ -129,5 +139,19 @@ mod tests {
         assert!(matches!(Metrics::decode(&m.encode()), Err(MsgError::Version { .. })));
         assert!(matches!(Metrics::decode(b"{\"a\":1}"), Err(MsgError::Foreign { .. })));
         assert!(matches!(Metrics::decode(b"\x00\x01"), Err(MsgError::Undecodable(_))));
+    }
+
+    #[test]
+    fn version_2_lines_still_read_with_the_new_counters_empty() {
+        let mut m = Metrics::new("r");
+        m.schema_version = 2;
+        let mut v: serde_json::Value = serde_json::from_slice(&m.encode()).unwrap();
+        for field in ["duplicate_chunks", "lost_chunks", "chunks_by_actor"] {
+            v.as_object_mut().unwrap().remove(field);
+        }
+        let read = Metrics::decode(&serde_json::to_vec(&v).unwrap()).unwrap();
+        assert_eq!((read.duplicate_chunks, read.chunks_by_actor.len()), (0, 0));
+        m.schema_version = 1;
+        assert!(matches!(Metrics::decode(&m.encode()), Err(MsgError::Version { .. })));
     }
 }

@@ -38,12 +38,19 @@ pub struct CertsArgs {
 
 /// Writes a fresh CA and one certificate per role.
 pub fn run(args: &CertsArgs) -> anyhow::Result<()> {
-    let ca_key_path = args.out.join("ca.key");
-    anyhow::ensure!(
-        args.force || !ca_key_path.exists(),
-        "{}: credentials exist already (--force replaces them, and every role then needs the new ones)",
-        ca_key_path.display()
-    );
+    // Any of the files: `ca.key` is meant to be moved off the cluster, so its absence says
+    // nothing.
+    let names = ["ca.pem".to_owned(), "ca.key".to_owned()]
+        .into_iter()
+        .chain(ROLES.iter().flat_map(|r| [format!("{r}.pem"), format!("{r}.key")]));
+    if let Some(found) = names.map(|n| args.out.join(n)).find(|p| p.exists())
+        && !args.force
+    {
+        anyhow::bail!(
+            "{}: credentials exist already (--force replaces them, and every role then needs the new ones)",
+            found.display()
+        );
+    }
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let ca_key = KeyPair::generate()?;
     let mut ca = CertificateParams::new(Vec::<String>::new())?;
@@ -96,6 +103,8 @@ fn create_secret(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::io::Write;
     use std::os::unix::fs::OpenOptionsExt;
     let mut f = std::fs::OpenOptions::new().write(true).create(true).truncate(true).mode(0o600).open(path)?;
+    // `mode` applies only to a new file: one replaced under --force is narrowed too.
+    f.set_permissions(std::os::unix::fs::PermissionsExt::from_mode(0o600))?;
     f.write_all(bytes)
 }
 

@@ -74,10 +74,16 @@ pub fn run(
         last = Instant::now();
         shown += 1;
         let cells: Vec<String> = COLUMNS.iter().map(|(_, cell)| cell(&m)).collect();
-        if json {
-            println!("{}", String::from_utf8_lossy(&m.encode()));
+        let row = if json {
+            String::from_utf8_lossy(&m.encode()).into_owned()
         } else {
-            println!("{}", cells.iter().map(|c| format!("{c:>11}")).collect::<String>());
+            cells.iter().map(|c| format!("{c:>11}")).collect::<String>()
+        };
+        // A reader that went away (`| head`) ends the command quietly: it holds zenoh links,
+        // so SIGPIPE stays ignored and the closed pipe shows up here instead.
+        match writeln!(std::io::stdout(), "{row}") {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => break,
+            other => other.context("writing to stdout")?,
         }
         if let Some((path, f)) = &mut csv {
             writeln!(f, "{}", cells.join(",")).with_context(|| format!("writing {}", path.display()))?;

@@ -62,11 +62,13 @@ impl NetArgs {
         };
         set("mode", self.mode.clone().into())?;
         set("scouting/multicast/enabled", false.into())?;
-        // Endpoints given as flags replace the file's; none given keeps the file's.
-        if !self.listen.is_empty() {
+        // Endpoints given as flags replace the file's; none given keeps the file's. Without a
+        // file, none given is none: zenoh's own default would listen on every interface.
+        let from_file = self.zenoh_config.is_some();
+        if !self.listen.is_empty() || !from_file {
             set("listen/endpoints", self.listen.clone().into())?;
         }
-        if !self.connect.is_empty() {
+        if !self.connect.is_empty() || !from_file {
             set("connect/endpoints", self.connect.clone().into())?;
         }
         // Keep retrying a router or learner that is not up yet or went away.

@@ -492,6 +492,14 @@ fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let before = run.watch.last().expect("steady");
     run.learner.kill();
     let crashed_at = Instant::now();
+    // The version it had reached, by its own log: the monitor may not have seen the last ones.
+    let at_crash = run
+        .learner
+        .lines()
+        .iter()
+        .rev()
+        .find_map(|(_, l)| l.contains(" update ").then(|| field(l, "version")).flatten())
+        .unwrap_or(0);
     std::thread::sleep(Duration::from_secs(2));
     let restarted = Instant::now();
     run.learner = start_learner(run.plan, &run.cluster, &run.out, "learner-2", &LEARNER_FLAGS)?;
@@ -511,14 +519,14 @@ fn learner_restart(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     let old = newest_before(&run.watch, crashed_at).expect("seen");
     o.duplicate_steps = run.duplicate_steps(&before, &old) + run.duplicate_steps(&Seen::empty(), &after);
     o.details.extend([
-        ("version_at_crash".into(), json!(old.u("version"))),
+        ("version_at_crash".into(), json!(at_crash)),
         ("version_resumed".into(), json!(resumed)),
         ("first_version_after".into(), json!(first)),
         ("stale_chunks_after".into(), json!(after.u("stale_chunks"))),
         ("lost_chunks_after".into(), json!(after.u("lost_chunks"))),
     ]);
     // The line continues from the checkpoint, which is at most 5 updates behind the crash.
-    Ok(first == resumed + 1 && resumed <= old.u("version") && resumed + 5 >= old.u("version"))
+    Ok(first == resumed + 1 && resumed <= at_crash && resumed + 5 >= at_crash)
 }
 
 /// Starts the harness's `intrude` on the intruder host with `args`, reaching the router at

@@ -71,8 +71,14 @@ impl NetArgs {
         if !self.connect.is_empty() || !from_file {
             set("connect/endpoints", self.connect.clone().into())?;
         }
-        // Keep retrying a router or learner that is not up yet or went away.
+        // Keep retrying a router or learner that is not up yet or went away, at least every
+        // second: zenoh's default backs off to 4 s, which is how long a restarted router
+        // went without its roles.
         set("connect/timeout_ms", (-1).into())?;
+        set(
+            "connect/retry",
+            serde_json::json!({ "period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2.0 }),
+        )?;
         set("connect/exit_on_failure", false.into())?;
         zenoh::open(config).wait().map_err(|e| anyhow!(e)).context("opening the zenoh session")
     }

@@ -421,18 +421,33 @@ fn link_cut(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     std::thread::sleep(Duration::from_secs(10));
     let during = run.watch.last().expect("seen");
     run.cluster.set_link("actor1", true)?;
-    let up = Instant::now();
-    let at_up = during.chunks_of(a);
-    let back = run.watch.wait(up, PATIENCE, "the cut actor's chunks", |s| s.chunks_of(a) > at_up)?;
-    o.recovery_s = secs(back.at - up);
+    actor_back(run, o, a, &before, &during)?;
+    o.details.insert("updates_while_cut".into(), json!(during.u("updates") - before.u("updates")));
+    Ok(during.u("updates") > before.u("updates"))
+}
+
+/// After a fault on `actor`'s link ended (now): the time to its next chunk at the learner
+/// (`recovery_s`), and the duplicates, losses and refusals since `before`.
+fn actor_back(
+    run: &mut Run,
+    o: &mut Outcome,
+    actor: &str,
+    before: &Seen,
+    during: &Seen,
+) -> anyhow::Result<()> {
+    let ended = Instant::now();
+    let had = during.chunks_of(actor);
+    let back = run
+        .watch
+        .wait(ended, PATIENCE, "the actor's chunks after the fault", |s| s.chunks_of(actor) > had)?;
+    o.recovery_s = secs(back.at - ended);
     let after = run.watch.last().expect("seen");
-    o.duplicate_steps = run.duplicate_steps(&before, &after);
+    o.duplicate_steps = run.duplicate_steps(before, &after);
     o.details.extend([
-        ("updates_while_cut".into(), json!(during.u("updates") - before.u("updates"))),
         ("lost_chunks".into(), json!(after.u("lost_chunks") - before.u("lost_chunks"))),
         ("refused_messages".into(), json!(after.u("refused_messages") - before.u("refused_messages"))),
     ]);
-    Ok(during.u("updates") > before.u("updates"))
+    Ok(())
 }
 
 /// A lossy, slow link on an actor host for 20 s: `tc netem` loss 10 %, delay 100 ms, or
@@ -445,18 +460,9 @@ fn lossy_link(run: &mut Run, o: &mut Outcome) -> anyhow::Result<bool> {
     std::thread::sleep(Duration::from_secs(20));
     let during = run.watch.last().expect("seen");
     run.cluster.repair("actor2")?;
-    let clear = Instant::now();
-    let at_clear = during.chunks_of(a);
-    let back = run.watch.wait(clear, PATIENCE, "the lossy actor's chunks", |s| s.chunks_of(a) > at_clear)?;
-    o.recovery_s = secs(back.at - clear);
-    let after = run.watch.last().expect("seen");
-    o.duplicate_steps = run.duplicate_steps(&before, &after);
+    actor_back(run, o, a, &before, &during)?;
     let through = during.chunks_of(a) - before.chunks_of(a);
-    o.details.extend([
-        ("chunks_through_lossy_link".into(), json!(through)),
-        ("lost_chunks".into(), json!(after.u("lost_chunks") - before.u("lost_chunks"))),
-        ("refused_messages".into(), json!(after.u("refused_messages") - before.u("refused_messages"))),
-    ]);
+    o.details.insert("chunks_through_lossy_link".into(), json!(through));
     Ok(through > 0)
 }
 

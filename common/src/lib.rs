@@ -15,6 +15,7 @@
 //!   penetration, and the diversity of grasp sets.
 //! - [`policy`]: the actor–critic networks, their safetensors weights and the PPO
 //!   hyper-parameter presets — what the actors run and the learner trains.
+//! - [`optim`]: Adam over a flat parameter buffer, its moments as safetensors.
 //! - [`msg`]: the wire — the key expressions of a run and every message schema.
 //! - [`record`]: recordings — the MCAP channels of rollouts and runs, written and read back.
 //! - [`sim`]: the physics of one tabletop world (table, object, hand) on rapier, which the
@@ -29,6 +30,7 @@ pub mod hand;
 pub mod metrics;
 pub mod msg;
 pub mod objects;
+pub mod optim;
 pub mod policy;
 pub mod record;
 pub mod sim;

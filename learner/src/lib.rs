@@ -5,8 +5,7 @@
 //!
 //! - [`gae`](mod@gae): generalised advantage estimation over a `[steps, envs]` chunk.
 //! - [`ppo`]: the update ([`Ppo`]): clipped surrogate, value loss, KL-adaptive learning rate,
-//!   gradient clipping, Adam; optimiser state as safetensors bytes.
-//! - [`adam`]: Adam over the flat parameter buffer, with exportable moments.
+//!   gradient clipping, Adam ([`unidex_common::optim`]); optimiser state as safetensors bytes.
 //! - [`trainer`]: the learner role over zenoh: rollout chunks in, weights and metrics out.
 //! - [`checkpoint`]: weights, optimiser state and counters on disk, written atomically.
 //!
@@ -31,14 +30,12 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod adam;
 pub mod checkpoint;
 mod error;
 pub mod gae;
 pub mod ppo;
 pub mod trainer;
 
-pub use adam::Adam;
 pub use error::LearnerError;
 pub use gae::{Rollout, gae};
 pub use ppo::{MinibatchStats, Ppo, PpoBatch, UpdateStats, ValidBatch, adapt_lr};

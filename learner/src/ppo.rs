@@ -16,7 +16,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::adam::{Adam, grad_norm};
+use unidex_common::optim::{Adam, grad_norm};
 use unidex_common::policy::mlp::MlpCache;
 use unidex_common::policy::{ActorCritic, HALF_LN_TAU, Observations, PolicyDims, PolicyError, PpoConfig};
 
@@ -421,7 +421,7 @@ impl Ppo {
             ("rng_word_pos".to_owned(), self.rng.get_word_pos().to_string()),
             ("config_hash".to_owned(), self.cfg.hash()),
         ]);
-        self.adam.to_safetensors(self.policy.layout(), meta)
+        Ok(self.adam.to_safetensors(self.policy.layout(), meta)?)
     }
 
     /// Restores the optimiser state saved by [`Self::optimizer_to_safetensors`].

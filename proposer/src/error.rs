@@ -1,13 +1,15 @@
-//! What can go wrong in grasp synthesis.
+//! What can go wrong in grasp synthesis and in the proposal models.
 
 use std::path::{Path, PathBuf};
 
 use unidex_common::hand::HandError;
 use unidex_common::metrics::MetricError;
 use unidex_common::objects::ObjectError;
+use unidex_common::policy::PolicyError;
 use unidex_common::sim::SimError;
 
-/// An error of grasp synthesis, naming the hand, object or grasp concerned.
+/// An error of grasp synthesis or of a proposal model, naming the hand, object, grasp, file or
+/// parameter concerned.
 #[derive(Debug, thiserror::Error)]
 pub enum ProposerError {
     /// The hand model or its points refused an input.
@@ -22,6 +24,26 @@ pub enum ProposerError {
     /// A grasp metric (penetration, Q1) refused its inputs.
     #[error("metric: {0}")]
     Metric(#[from] MetricError),
+    /// A tensor operation of a proposal model failed (a shape the model did not expect).
+    #[error("tensor: {0}")]
+    Tensor(#[from] candle_core::Error),
+    /// A weights or optimiser file does not hold what the model needs.
+    #[error("{0}")]
+    Weights(#[from] PolicyError),
+    /// A training step's gradient is NaN or infinite; the step was refused.
+    #[error("the gradient is not finite (norm {norm}); the step was not taken")]
+    NonFiniteGradient {
+        /// Its norm.
+        norm: f32,
+    },
+    /// A model's output is NaN or infinite.
+    #[error("{what} are not finite: {problem}")]
+    NonFiniteOutput {
+        /// Which output.
+        what: &'static str,
+        /// What was found.
+        problem: String,
+    },
     /// Reading or writing a file failed.
     #[error("{0}")]
     Io(#[from] std::io::Error),
@@ -38,6 +60,15 @@ pub enum ProposerError {
     )]
     OtherFormat {
         /// The file's `format` metadata.
+        found: String,
+        /// The format this build reads and writes.
+        expected: &'static str,
+    },
+    /// A model's weights file of another format, which this build neither reads nor
+    /// overwrites.
+    #[error("weights of format {found:?}; this build reads {expected:?} and leaves them alone")]
+    OtherWeights {
+        /// The file's `format` metadata ("" if it has none).
         found: String,
         /// The format this build reads and writes.
         expected: &'static str,

@@ -4,14 +4,24 @@
 //!
 //! - [`synth`]: grasp dataset synthesis (§A) — energy optimisation over the hand's pose and
 //!   joints, validation in rapier, Q1, and one dataset file per object.
+//! - [`so3`]: rotations — the equivolumetric grid, uniform draws, the group's volume.
+//! - [`net`]: the models' building blocks on candle — parameters over one flat buffer,
+//!   linear layers, PointNet++.
+//! - [`ipdf`]: GraspIPDF, the density of the hand's rotation given the scene (§B.1).
+//! - [`training`]: the training sets made from synthesis datasets, and the training loop
+//!   with its checkpoints.
 //! - [`ProposerError`]: what can go wrong, for every part of the crate.
 //!
-//! The proposal models (GraspIPDF, GraspGlow, ContactNet, test-time adaptation) and the zenoh
-//! queryable that serves their goals are not built yet; they will sit beside [`synth`].
+//! GraspGlow, ContactNet, test-time adaptation and the zenoh queryable that serves goals are
+//! not built yet.
 #![deny(missing_docs)]
 
 mod error;
+pub mod ipdf;
+pub mod net;
+pub mod so3;
 pub mod synth;
+pub mod training;
 
 pub use error::ProposerError;
 

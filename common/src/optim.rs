@@ -1,12 +1,12 @@
-//! Adam over the flat parameter buffer, with moments a checkpoint can store (candle-nn's AdamW
-//! keeps them private).
+//! Adam over a flat parameter buffer, with moments a checkpoint can store (candle-nn's AdamW
+//! keeps them private): the one optimiser the learner's PPO and the proposer's models step.
 
 use std::collections::HashMap;
 
 use rayon::prelude::*;
 
-use crate::LearnerError;
-use unidex_common::policy::layout::{ParamLayout, Reader, layout_blobs, serialize};
+use crate::policy::PolicyError;
+use crate::policy::layout::{ParamLayout, Reader, layout_blobs, serialize};
 
 /// Elements per parallel task: big enough to amortise the split, small enough to balance.
 const CHUNK: usize = 1 << 15;
@@ -65,12 +65,12 @@ impl Adam {
         &self,
         layout: &ParamLayout,
         extra: HashMap<String, String>,
-    ) -> Result<Vec<u8>, LearnerError> {
+    ) -> Result<Vec<u8>, PolicyError> {
         let mut blobs = layout_blobs(layout, &self.m, "adam.m.");
         blobs.extend(layout_blobs(layout, &self.v, "adam.v."));
         let mut meta = extra;
         meta.insert("adam.step".into(), self.step.to_string());
-        Ok(serialize(&blobs, meta)?)
+        serialize(&blobs, meta)
     }
 
     /// Restores moments and step count from [`Self::to_safetensors`] bytes; returns the
@@ -79,7 +79,7 @@ impl Adam {
         &mut self,
         layout: &ParamLayout,
         bytes: &[u8],
-    ) -> Result<HashMap<String, String>, LearnerError> {
+    ) -> Result<HashMap<String, String>, PolicyError> {
         let r = Reader::new(bytes)?;
         let (mut m, mut v) = (vec![0.0; layout.len()], vec![0.0; layout.len()]);
         r.layout_into(layout, &mut m, "adam.m.")?;

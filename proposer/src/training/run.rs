@@ -1,0 +1,339 @@
+//! The training loop of GraspIPDF: batches drawn with replacement from the training grasps,
+//! each scene turned by a random yaw (the reference places its objects at a random yaw),
+//! Adam with torch's L2 weight decay, the learning rate halved every `lr_halving_steps`
+//! (the reference: lr 1e-3, weight decay 1e-4, halved every 4000 iterations, batch 16).
+//!
+//! A checkpoint is two files in the output directory, each written whole or not at all: the
+//! weights ([`WEIGHTS_FILE`], safetensors with the model's shape as metadata, readable from
+//! Python) and Adam's moments ([`OPTIMIZER_FILE`]). A run into a directory that holds them
+//! resumes at their step; each step's batch is drawn from the seed and the step alone, so a
+//! resumed run trains on the same batches as one that never stopped.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use unidex_common::atomic_file::write_atomically;
+use unidex_common::optim::Adam;
+use unidex_common::policy::PolicyError;
+use unidex_common::policy::layout::Reader;
+
+use super::data::{Example, SceneParams, TrainingSet, random_yaw};
+use crate::ProposerError;
+use crate::ipdf::{GraspIpdf, IpdfParams};
+use crate::so3::SO3_VOLUME;
+
+/// The `format` metadata of GraspIPDF weights files.
+pub const WEIGHTS_FORMAT: &str = "unidex-ipdf/1";
+/// GraspIPDF's weights in a models directory.
+pub const WEIGHTS_FILE: &str = "ipdf.safetensors";
+/// GraspIPDF's optimiser state in a models directory.
+pub const OPTIMIZER_FILE: &str = "ipdf.adam.safetensors";
+
+/// The training hyper-parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainParams {
+    /// Adam's learning rate at step 0.
+    pub lr: f32,
+    /// The learning rate halves every this many steps.
+    pub lr_halving_steps: usize,
+    /// L2 weight decay, added to the gradient as torch's Adam does.
+    pub weight_decay: f32,
+    /// Adam's β₁, β₂, ε (torch's defaults).
+    pub adam: (f32, f32, f32),
+    /// Grasps per step.
+    pub batch: usize,
+    /// Steps to train to (a resumed run continues up to this).
+    pub steps: usize,
+    /// A checkpoint is written every this many steps, and at the end.
+    pub checkpoint_every: usize,
+    /// The share of grasps held out for validation.
+    pub held_out_share: f32,
+    /// Seeds the initial weights and every batch.
+    pub seed: u64,
+}
+
+impl TrainParams {
+    /// GraspIPDF's training in the reference.
+    #[must_use]
+    pub fn ipdf() -> Self {
+        Self {
+            lr: 1e-3,
+            lr_halving_steps: 4000,
+            weight_decay: 1e-4,
+            adam: (0.9, 0.999, 1e-8),
+            batch: 16,
+            steps: 20_000,
+            checkpoint_every: 500,
+            held_out_share: 0.1,
+            seed: 0,
+        }
+    }
+
+    /// The learning rate at `step`.
+    #[must_use]
+    pub fn lr_at(&self, step: usize) -> f32 {
+        self.lr * 0.5f32.powi((step / self.lr_halving_steps.max(1)) as i32)
+    }
+
+    fn check(&self) -> Result<(), ProposerError> {
+        let bad = |what: &'static str, problem: &str| {
+            Err(ProposerError::InvalidParams { what, problem: problem.into() })
+        };
+        if !(self.lr > 0.0) || !(self.weight_decay >= 0.0) {
+            return bad("train.lr", "the learning rate must be positive and the weight decay at least 0");
+        }
+        if self.batch == 0 || self.checkpoint_every == 0 {
+            return bad("train.batch", "batch and checkpoint_every must be at least 1");
+        }
+        if !(0.0..1.0).contains(&self.held_out_share) {
+            return bad("train.held_out_share", "must be in [0, 1)");
+        }
+        Ok(())
+    }
+}
+
+/// What the loop tells whoever runs it.
+pub trait TrainObserver {
+    /// Training starts at `step` (0, or the checkpoint's) of `steps`.
+    fn started(&self, _step: usize, _steps: usize) {}
+    /// Step `step` (1-based) is done with this loss.
+    fn step(&self, _step: usize, _loss: f32, _lr: f32) {}
+    /// A checkpoint of step `step` was written.
+    fn checkpoint(&self, _step: usize) {}
+    /// Whether to stop now (after a checkpoint), e.g. on Ctrl-C.
+    fn should_stop(&self) -> bool {
+        false
+    }
+}
+
+impl TrainObserver for () {}
+
+/// What a run did and how well the model does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainReport {
+    /// The step training reached.
+    pub steps: usize,
+    /// The step it resumed from (0 for a fresh run).
+    pub resumed_from: usize,
+    /// Parameters in the model.
+    pub parameters: usize,
+    /// Grasps trained on and held out.
+    pub train_grasps: usize,
+    /// Grasps held out.
+    pub held_out_grasps: usize,
+    /// The mean loss over the run's last steps (up to 50).
+    pub final_loss: Option<f32>,
+    /// Mean `log p(R | X)` of the held-out grasps' rotations on the grid (None if none held out).
+    pub held_out_log_likelihood: Option<f32>,
+    /// The same over (up to 256 of) the training grasps.
+    pub train_log_likelihood: f32,
+    /// What a uniform density scores: `−ln π²`.
+    pub uniform_log_likelihood: f32,
+    /// Seconds per training step (median over the run).
+    pub seconds_per_step: Option<f64>,
+}
+
+/// Trains GraspIPDF of shape `model` on `set` into the models directory `out`, resuming a
+/// checkpoint there. A checkpoint of another shape, scene or format is refused, not
+/// overwritten.
+pub fn train_ipdf(
+    set: &TrainingSet,
+    model: &IpdfParams,
+    scene: &SceneParams,
+    train: &TrainParams,
+    out: &Path,
+    observer: &dyn TrainObserver,
+) -> Result<TrainReport, ProposerError> {
+    train.check()?;
+    let mut ipdf = GraspIpdf::new(model.clone(), &mut ChaCha8Rng::seed_from_u64(train.seed))?;
+    let (b1, b2, eps) = train.adam;
+    let mut adam = Adam::new(ipdf.store().len(), b1, b2, eps);
+    let meta = metadata(model, scene)?;
+    let start = resume(&mut ipdf, &mut adam, &meta, out)?;
+    observer.started(start, train.steps);
+
+    let mut losses = Vec::new();
+    let mut times = Vec::new();
+    let mut step = start;
+    while step < train.steps {
+        let began = Instant::now();
+        let rng = &mut step_rng(train.seed, step);
+        let examples: Vec<&Example> =
+            (0..train.batch).map(|_| &set.train[rng.random_range(0..set.train.len())]).collect();
+        let yaws: Vec<f32> = (0..train.batch).map(|_| random_yaw(rng)).collect();
+        let (groupings, xyz, rotations) = set.batch(&examples, &yaws)?;
+        let features = ipdf.features(&groupings, &xyz)?;
+        let loss = ipdf.loss(&features, &rotations, rng)?;
+        let grads = loss.backward()?;
+        let lr = train.lr_at(step);
+        ipdf.store_mut().adam_step(&mut adam, &grads, lr, train.weight_decay)?;
+        let loss = loss.to_scalar::<f32>()?;
+        step += 1;
+        times.push(began.elapsed().as_secs_f64());
+        losses.push(loss);
+        observer.step(step, loss, lr);
+        let stop = observer.should_stop();
+        if step % train.checkpoint_every == 0 || step == train.steps || stop {
+            save(&ipdf, &adam, &meta, step, out)?;
+            observer.checkpoint(step);
+        }
+        if stop {
+            break;
+        }
+    }
+
+    let tail = &losses[losses.len().saturating_sub(50)..];
+    let sample: Vec<&Example> = set.train.iter().step_by((set.train.len() / 256).max(1)).collect();
+    times.sort_by(f64::total_cmp);
+    Ok(TrainReport {
+        steps: step,
+        resumed_from: start,
+        parameters: ipdf.store().len(),
+        train_grasps: set.train.len(),
+        held_out_grasps: set.held_out.len(),
+        final_loss: (!tail.is_empty()).then(|| tail.iter().sum::<f32>() / tail.len() as f32),
+        held_out_log_likelihood: if set.held_out.is_empty() {
+            None
+        } else {
+            Some(log_likelihood(&ipdf, set, &set.held_out.iter().collect::<Vec<_>>(), train.batch)?)
+        },
+        train_log_likelihood: log_likelihood(&ipdf, set, &sample, train.batch)?,
+        uniform_log_likelihood: -(SO3_VOLUME.ln() as f32),
+        seconds_per_step: times.get(times.len() / 2).copied(),
+    })
+}
+
+/// Mean `log p(R | X)` of `examples` on the model's grid, scenes as stored (no yaw).
+pub fn log_likelihood(
+    ipdf: &GraspIpdf,
+    set: &TrainingSet,
+    examples: &[&Example],
+    batch: usize,
+) -> Result<f32, ProposerError> {
+    let mut sum = 0.0f64;
+    for chunk in examples.chunks(batch.max(1)) {
+        let (groupings, xyz, rotations) = set.batch(chunk, &vec![0.0; chunk.len()])?;
+        let features = ipdf.features(&groupings, &xyz)?;
+        sum += ipdf.log_density(&features, &rotations)?.iter().map(|&l| f64::from(l)).sum::<f64>();
+    }
+    Ok((sum / examples.len().max(1) as f64) as f32)
+}
+
+/// Loads the GraspIPDF weights file at `path` into a model of the shape it records.
+pub fn load_ipdf(path: &Path) -> Result<GraspIpdf, ProposerError> {
+    let bytes = std::fs::read(path).map_err(|e| ProposerError::from(e).with_path(path))?;
+    let read = || -> Result<GraspIpdf, ProposerError> {
+        let reader = Reader::new(&bytes)?;
+        check_format(&reader.metadata)?;
+        let model: IpdfParams = serde_json::from_str(reader.metadata.get("model").map_or("", String::as_str))
+            .map_err(|e| bad_meta("model", e.to_string()))?;
+        let mut ipdf = GraspIpdf::new(model, &mut ChaCha8Rng::seed_from_u64(0))?;
+        ipdf.store_mut().load_safetensors(&bytes)?;
+        Ok(ipdf)
+    };
+    read().map_err(|e| e.with_path(path))
+}
+
+/// The metadata every checkpoint of this model carries: the format and the shape, as JSON.
+fn metadata(model: &IpdfParams, scene: &SceneParams) -> Result<HashMap<String, String>, ProposerError> {
+    let bad = |e: serde_json::Error| bad_meta("model", e.to_string());
+    Ok(HashMap::from([
+        ("format".to_owned(), WEIGHTS_FORMAT.to_owned()),
+        ("model".to_owned(), serde_json::to_string(model).map_err(bad)?),
+        ("scene".to_owned(), serde_json::to_string(scene).map_err(bad)?),
+    ]))
+}
+
+fn check_format(meta: &HashMap<String, String>) -> Result<(), ProposerError> {
+    match meta.get("format") {
+        Some(f) if f == WEIGHTS_FORMAT => Ok(()),
+        found => Err(ProposerError::OtherWeights {
+            found: found.cloned().unwrap_or_default(),
+            expected: WEIGHTS_FORMAT,
+        }),
+    }
+}
+
+/// The step of the checkpoint in `out` (0 if there is none), loaded into `ipdf` and `adam`.
+fn resume(
+    ipdf: &mut GraspIpdf,
+    adam: &mut Adam,
+    meta: &HashMap<String, String>,
+    out: &Path,
+) -> Result<usize, ProposerError> {
+    let (weights, optimizer) = (out.join(WEIGHTS_FILE), out.join(OPTIMIZER_FILE));
+    if !weights.exists() {
+        return Ok(0);
+    }
+    let bytes = std::fs::read(&weights).map_err(|e| ProposerError::from(e).with_path(&weights))?;
+    let found = Reader::new(&bytes).map_err(|e| ProposerError::from(e).with_path(&weights))?.metadata;
+    check_format(&found).map_err(|e| e.with_path(&weights))?;
+    for key in ["model", "scene"] {
+        if found.get(key) != meta.get(key) {
+            return Err(ProposerError::InvalidParams {
+                what: "resume",
+                problem: format!(
+                    "{} holds a model of another {key} ({}); train into another directory",
+                    weights.display(),
+                    found.get(key).map_or("none", String::as_str)
+                ),
+            });
+        }
+    }
+    let step: usize = parse_step(&found).map_err(|e| e.with_path(&weights))?;
+    let adam_bytes = std::fs::read(&optimizer).map_err(|e| ProposerError::from(e).with_path(&optimizer))?;
+    let adam_meta = adam
+        .load_safetensors(ipdf.store().layout(), &adam_bytes)
+        .map_err(|e| ProposerError::from(e).with_path(&optimizer))?;
+    let adam_step = parse_step(&adam_meta).map_err(|e| e.with_path(&optimizer))?;
+    if adam_step != step {
+        return Err(ProposerError::InvalidParams {
+            what: "resume",
+            problem: format!(
+                "the weights are of step {step} and the optimiser of step {adam_step}: the checkpoint in {} is torn",
+                out.display()
+            ),
+        });
+    }
+    ipdf.store_mut().load_safetensors(&bytes).map_err(|e| e.with_path(&weights))?;
+    Ok(step)
+}
+
+fn parse_step(meta: &HashMap<String, String>) -> Result<usize, ProposerError> {
+    meta.get("step")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| bad_meta("step", "missing or not a count".into()))
+}
+
+fn bad_meta(key: &str, reason: String) -> ProposerError {
+    PolicyError::Safetensors { what: format!("metadata {key:?}"), reason }.into()
+}
+
+/// Writes the optimiser, then the weights (which mark the checkpoint), each atomically.
+fn save(
+    ipdf: &GraspIpdf,
+    adam: &Adam,
+    meta: &HashMap<String, String>,
+    step: usize,
+    out: &Path,
+) -> Result<(), ProposerError> {
+    let mut meta = meta.clone();
+    meta.insert("step".into(), step.to_string());
+    let write = |name: &str, bytes: Vec<u8>| {
+        let path = out.join(name);
+        write_atomically(&path, &bytes).map_err(|e| ProposerError::from(e).with_path(&path))
+    };
+    write(OPTIMIZER_FILE, adam.to_safetensors(ipdf.store().layout(), meta.clone())?)?;
+    write(WEIGHTS_FILE, ipdf.store().to_safetensors(meta)?)
+}
+
+/// The batch generator of `step`: a function of the seed and the step only.
+fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(step as u64 + 1);
+    rng
+}

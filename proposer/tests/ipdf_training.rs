@@ -1,0 +1,135 @@
+//! GraspIPDF trained from a dataset directory as `unidex synth` writes one: the held-out
+//! split, checkpoints, resume, and refusals of what is not this model's checkpoint.
+
+use std::path::Path;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use unidex_common::objects::bundled_set;
+use unidex_proposer::ipdf::IpdfParams;
+use unidex_proposer::synth::dataset::{DatasetManifest, FORMAT, GraspRecord, ManifestObject, ObjectGrasps};
+use unidex_proposer::training::run::{WEIGHTS_FILE, load_ipdf};
+use unidex_proposer::training::{SceneParams, TrainParams, TrainingSet, train_ipdf};
+
+/// A dataset of `n` grasps of one bundled box, rotations scattered about one, two in three
+/// valid, written by the dataset writer.
+fn dataset(dir: &Path, n: usize) {
+    let id = "box-000-s0.06";
+    assert!(bundled_set().get(id).is_ok());
+    let rng = &mut ChaCha8Rng::seed_from_u64(1);
+    let grasps = (0..n)
+        .map(|i| {
+            let r = UnitQuaternion::from_scaled_axis(
+                Vector3::new(1.2, 0.0, 0.0) + Vector3::from_fn(|_, _| rng.random_range(-0.2..0.2)),
+            );
+            GraspRecord {
+                translation: [0.3, 0.1, 0.15],
+                rotation: [r.w, r.i, r.j, r.k],
+                joints: vec![0.1; 22],
+                object_pose: [0.3, 0.1, 0.06, 1.0, 0.0, 0.0, 0.0],
+                valid: i % 3 != 0,
+                held: true,
+                touching: [true; 6],
+                q1: 0.1,
+                penetration: 0.0,
+                table_penetration: 0.0,
+                displacement: [0.0; 6],
+                energy: [0.0; 7],
+            }
+        })
+        .collect::<Vec<_>>();
+    let file = ObjectGrasps {
+        object_id: id.into(),
+        category: "box".into(),
+        scale: 0.06,
+        seed: 0,
+        joint_names: (0..22).map(|j| format!("J{j}")).collect(),
+        config: "{}".into(),
+        grasps,
+    };
+    file.write(&dir.join(ObjectGrasps::file_name(id))).unwrap();
+    DatasetManifest {
+        format: FORMAT.into(),
+        config: serde_json::json!({}),
+        objects: vec![ManifestObject {
+            id: id.into(),
+            category: "box".into(),
+            scale: 0.06,
+            seed: 0,
+            file: ObjectGrasps::file_name(id),
+            grasps: n,
+            valid: file.valid_count(),
+            held: n,
+        }],
+    }
+    .write(dir)
+    .unwrap();
+}
+
+fn params(steps: usize) -> TrainParams {
+    TrainParams { steps, checkpoint_every: 3, batch: 4, held_out_share: 0.25, ..TrainParams::ipdf() }
+}
+
+#[test]
+fn a_run_holds_out_grasps_checkpoints_and_resumes_to_the_same_weights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    dataset(&data, 48);
+    let model = IpdfParams::smoke();
+    let scene = SceneParams { table_share: 0.25, ..SceneParams::default() };
+    let set = TrainingSet::load(&[data.clone()], &bundled_set(), &scene, &model.encoder, 0.25).unwrap();
+    assert_eq!(set.train.len() + set.held_out.len(), 32, "only the valid grasps");
+    assert!(!set.held_out.is_empty() && set.held_out.len() < 16, "{} held out", set.held_out.len());
+    let scene_points = &set.scenes[0].points;
+    assert_eq!(scene_points.len(), model.encoder.points);
+    assert!(scene_points.iter().all(|p| p.z >= -1e-4), "the scene stands on the table");
+
+    let whole = tmp.path().join("whole");
+    let report = train_ipdf(&set, &model, &scene, &params(6), &whole, &()).unwrap();
+    assert_eq!((report.steps, report.resumed_from), (6, 0));
+    assert!(report.held_out_log_likelihood.unwrap().is_finite() && report.final_loss.unwrap() > 0.0);
+
+    let parts = tmp.path().join("parts");
+    assert_eq!(train_ipdf(&set, &model, &scene, &params(3), &parts, &()).unwrap().steps, 3);
+    let resumed = train_ipdf(&set, &model, &scene, &params(6), &parts, &()).unwrap();
+    assert_eq!((resumed.steps, resumed.resumed_from), (6, 3));
+    let (a, b) =
+        (load_ipdf(&whole.join(WEIGHTS_FILE)).unwrap(), load_ipdf(&parts.join(WEIGHTS_FILE)).unwrap());
+    assert_eq!(a.store().values(), b.store().values(), "a resumed run trains on the same batches");
+
+    // Another shape in the same directory is refused, and the checkpoint is left as it was.
+    let before = std::fs::read(whole.join(WEIGHTS_FILE)).unwrap();
+    let other = IpdfParams { head: vec![32], ..model.clone() };
+    let err = train_ipdf(&set, &other, &scene, &params(9), &whole, &()).unwrap_err().to_string();
+    assert!(err.contains("another model"), "{err}");
+    assert_eq!(std::fs::read(whole.join(WEIGHTS_FILE)).unwrap(), before);
+
+    // A file that is not GraspIPDF weights is named and refused.
+    let foreign = tmp.path().join("foreign");
+    std::fs::create_dir_all(&foreign).unwrap();
+    std::fs::copy(data.join("box-000-s0.06.safetensors"), foreign.join(WEIGHTS_FILE)).unwrap();
+    let err = load_ipdf(&foreign.join(WEIGHTS_FILE)).unwrap_err().to_string();
+    assert!(err.contains(WEIGHTS_FILE) && err.contains("format"), "{err}");
+}
+
+#[test]
+fn a_dataset_naming_an_unknown_object_is_refused_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    dataset(tmp.path(), 6);
+    let path = tmp.path().join("box-000-s0.06.safetensors");
+    let mut file = ObjectGrasps::read(&path).unwrap();
+    file.object_id = "no-such-object".into();
+    file.write(&path).unwrap();
+    let model = IpdfParams::smoke();
+    let err = TrainingSet::load(
+        &[tmp.path().to_path_buf()],
+        &bundled_set(),
+        &SceneParams::default(),
+        &model.encoder,
+        0.1,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("no-such-object") && err.contains("box-000-s0.06.safetensors"), "{err}");
+}

@@ -379,14 +379,25 @@ fn plot_draws_the_learning_curve_and_names_a_bad_line() {
 
 /// `env rollout --policy replay-goal` executes a dataset's valid grasps; it refuses a selection
 /// the dataset has no valid grasp of, and `--goals` without the policy.
+/// A small synthesis dataset (one box at 0.06, four grasps), made afresh once per test run
+/// for the tests that read one; it stays in the target directory.
+fn box_dataset() -> &'static str {
+    static DATASET: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    DATASET.get_or_init(|| {
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("cli-box-dataset");
+        let _ = std::fs::remove_dir_all(&dir);
+        let out = dir.to_str().unwrap();
+        let synth =
+            ["synth", "--category", "box", "--instances", "1", "--scale", "0.06", "--per-object", "4"];
+        let summary = json(&[&synth[..], &["--out", out, "--json", "--log", "warn"]].concat());
+        assert!(summary["valid"].as_u64().unwrap() > 0, "the tests need a valid grasp: {summary}");
+        out.to_owned()
+    })
+}
+
 #[test]
 fn replay_goal_executes_a_datasets_valid_grasps() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("grasps");
-    let goals = out.to_str().unwrap();
-    let synth = ["synth", "--category", "box", "--instances", "1", "--scale", "0.06", "--per-object", "4"];
-    let summary = json(&[&synth[..], &["--out", goals, "--json", "--log", "warn"]].concat());
-    assert!(summary["valid"].as_u64().unwrap() > 0, "the test needs a valid grasp: {summary}");
+    let goals = box_dataset();
     let rollout = ["env", "rollout", "--policy", "replay-goal", "--goals", goals, "--episodes", "2"];
     let v = json(&[&rollout[..], &["--category", "box", "--scale", "0.06", "--json"]].concat());
     assert_eq!((v["episodes"].as_u64(), v["policy"].as_str()), (Some(2), Some("replay-goal")), "{v}");
@@ -402,6 +413,56 @@ fn replay_goal_executes_a_datasets_valid_grasps() {
     assert!(said.contains("has no valid grasp"), "{said}");
     let said = failure(&["env", "rollout", "--policy", "scripted", "--goals", goals, "--episodes", "1"]);
     assert!(said.contains("--goals goes with --policy replay-goal"), "{said}");
+}
+
+#[test]
+fn the_proposer_trains_on_a_synthesised_dataset_resumes_and_samples() {
+    let data = box_dataset();
+    let dir = tempfile::tempdir().unwrap();
+    let models = dir.path().to_str().unwrap();
+    let train = [
+        "proposer",
+        "train",
+        "--data",
+        data,
+        "--out",
+        models,
+        "--preset",
+        "smoke",
+        "--checkpoint-every",
+        "2",
+    ];
+    let v = json(&[&train[..], &["--max-steps", "4", "--json", "--log", "warn"]].concat());
+    let r = &v["report"];
+    assert_eq!((r["steps"].as_u64(), r["resumed_from"].as_u64()), (Some(4), Some(0)), "{v}");
+    assert!(
+        r["train_log_likelihood"].as_f64().unwrap().is_finite() && r["final_loss"].as_f64().unwrap() > 0.0,
+        "{v}"
+    );
+    assert!(
+        dir.path().join("ipdf.safetensors").is_file() && dir.path().join("ipdf.adam.safetensors").is_file()
+    );
+    let v = json(&[&train[..], &["--max-steps", "6", "--json", "--log", "warn"]].concat());
+    assert_eq!(
+        (v["report"]["steps"].as_u64(), v["report"]["resumed_from"].as_u64()),
+        (Some(6), Some(4)),
+        "{v}"
+    );
+
+    let sample =
+        ["proposer", "sample", "--models", models, "--data", data, "--object", "box-000-s0.06", "--k", "8"];
+    let v = json(&[&sample[..], &["--json"]].concat());
+    let rotations = v["rotations"].as_array().unwrap();
+    assert_eq!(rotations.len(), 8, "{v}");
+    for r in rotations {
+        let q: Vec<f64> = r["rotation"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-4, "{r}");
+        assert!(r["log_prob"].as_f64().unwrap().is_finite(), "{r}");
+    }
+    let said = failure(&[&sample[..4], &["--data", data, "--object", "mug-000-s0.06"]].concat());
+    assert!(said.contains("mug-000-s0.06") && said.contains("no valid grasps"), "{said}");
+    let said = failure(&[&train[..], &["--model", "glow"]].concat());
+    assert!(said.contains("only ipdf is built"), "{said}");
 }
 
 #[test]

@@ -99,6 +99,9 @@ enum Command {
     /// Grasp dataset synthesis (§A): settle each object, optimise grasps, validate them in the
     /// simulator, write one .safetensors file per object and a manifest.json (resumable).
     Synth(cmd::synth::SynthArgs),
+    /// The goal proposal models (§B.1): train GraspIPDF on synthesis datasets, sample it.
+    #[command(subcommand)]
+    Proposer(cmd::proposer::ProposerCommand),
     /// Record everything a run publishes — rollout chunks, each weights version, metrics —
     /// into an MCAP file, until SIGINT/SIGTERM (the file is then finished properly).
     Record {
@@ -200,6 +203,7 @@ fn main() -> ExitCode {
         }
         Command::Router { net } => cmd::roles::router(&net),
         Command::Synth(args) => cmd::synth::run(&args),
+        Command::Proposer(command) => cmd::proposer::run(&command),
         Command::Certs(args) => cmd::certs::run(&args),
         Command::Metrics { run, net, json, csv, count, timeout } => {
             cmd::metrics::run(&run, &net, json, csv.as_ref(), count, timeout)

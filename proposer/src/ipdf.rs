@@ -50,7 +50,14 @@ impl IpdfParams {
         }
     }
 
-    /// A small model for tests and quick runs on a CPU.
+    /// The `cpu` encoder, the reference's scoring MLP, and a quarter of its training
+    /// rotations.
+    #[must_use]
+    pub fn cpu() -> Self {
+        Self { encoder: PointNet2Params::cpu(), train_rotations: 1024, ..Self::paper() }
+    }
+
+    /// A small model for tests.
     #[must_use]
     pub fn smoke() -> Self {
         Self {
@@ -59,6 +66,19 @@ impl IpdfParams {
             head: vec![64, 64],
             train_rotations: 256,
             grid_level: 2,
+        }
+    }
+
+    /// The preset called `name`: `paper`, `cpu` or `smoke`.
+    pub fn preset(name: &str) -> Result<Self, ProposerError> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "cpu" => Ok(Self::cpu()),
+            "smoke" => Ok(Self::smoke()),
+            _ => Err(ProposerError::InvalidParams {
+                what: "preset",
+                problem: format!("{name:?} is not paper, cpu or smoke"),
+            }),
         }
     }
 
@@ -86,6 +106,15 @@ impl IpdfParams {
         }
         Ok(())
     }
+}
+
+/// One rotation drawn from the model, with its `log p(R | X)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Draw {
+    /// The hand root's rotation.
+    pub rotation: Rotation3<f32>,
+    /// Its log-density under the model (on the grid's normalisation).
+    pub log_prob: f32,
 }
 
 /// The model.
@@ -216,7 +245,7 @@ impl GraspIpdf {
         features: &Tensor,
         k: usize,
         rng: &mut impl Rng,
-    ) -> Result<Vec<Vec<(Rotation3<f32>, f32)>>, ProposerError> {
+    ) -> Result<Vec<Vec<Draw>>, ProposerError> {
         let scores = self.scores(features, &self.grid_queries)?;
         let log_p = (scores.broadcast_sub(&scores.log_sum_exp(D::Minus1)?.unsqueeze(1)?)?
             + (self.grid.len() as f64 / SO3_VOLUME).ln())?;
@@ -233,7 +262,7 @@ impl GraspIpdf {
                 Ok((0..k)
                     .map(|_| {
                         let i = weights.sample(rng);
-                        (self.grid[i], row[i])
+                        Draw { rotation: self.grid[i], log_prob: row[i] }
                     })
                     .collect())
             })
@@ -331,9 +360,9 @@ mod tests {
         assert!(swapped[0] < after[0] && swapped[1] < after[1], "{swapped:?} vs {after:?}");
         let samples = ipdf.sample(&features, 64, rng).unwrap();
         for (s, t) in samples.iter().zip(&truth) {
-            let near = s.iter().filter(|(r, _)| angle_between(r, t) < 0.6).count();
+            let near = s.iter().filter(|d| angle_between(&d.rotation, t) < 0.6).count();
             assert!(near > 32, "{near} of 64 samples within 0.6 rad of the truth");
-            assert!(s.iter().all(|(_, l)| l.is_finite()));
+            assert!(s.iter().all(|d| d.log_prob.is_finite()));
         }
     }
 }

@@ -51,7 +51,7 @@ pub fn healpix_centres(nside: usize) -> Vec<(f64, f64)> {
         .map(|p| {
             if p < polar_cap {
                 // North polar cap: ring i (from the pole) holds 4i pixels.
-                let i = (1 + isqrt(1 + 2 * p)) / 2;
+                let i = isqrt(1 + 2 * p).div_ceil(2);
                 let j = p + 1 - 2 * i * (i - 1);
                 let z = 1.0 - (i * i) as f64 / (3.0 * n * n);
                 (z.acos(), (j as f64 - 0.5) * FRAC_PI_2 / i as f64)
@@ -66,7 +66,7 @@ pub fn healpix_centres(nside: usize) -> Vec<(f64, f64)> {
             } else {
                 // South polar cap, mirrored.
                 let q = npix - p;
-                let i = (1 + isqrt(2 * q - 1)) / 2;
+                let i = isqrt(2 * q - 1).div_ceil(2);
                 let j = 4 * i + 1 - (q - 2 * i * (i - 1));
                 let z = -1.0 + (i * i) as f64 / (3.0 * n * n);
                 (z.acos(), (j as f64 - 0.5) * FRAC_PI_2 / i as f64)

@@ -78,7 +78,8 @@ fn a_run_holds_out_grasps_checkpoints_and_resumes_to_the_same_weights() {
     dataset(&data, 48);
     let model = IpdfParams::smoke();
     let scene = SceneParams { table_share: 0.25, ..SceneParams::default() };
-    let set = TrainingSet::load(&[data.clone()], &bundled_set(), &scene, &model.encoder, 0.25).unwrap();
+    let set =
+        TrainingSet::load(std::slice::from_ref(&data), &bundled_set(), &scene, &model.encoder, 0.25).unwrap();
     assert_eq!(set.train.len() + set.held_out.len(), 32, "only the valid grasps");
     assert!(!set.held_out.is_empty() && set.held_out.len() < 16, "{} held out", set.held_out.len());
     let scene_points = &set.scenes[0].points;

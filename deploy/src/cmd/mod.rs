@@ -7,6 +7,7 @@ pub mod hand;
 pub mod metrics;
 pub mod objects;
 pub mod plot;
+pub mod proposer;
 pub mod record;
 pub mod roles;
 pub mod run_dir;

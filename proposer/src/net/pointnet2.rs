@@ -64,7 +64,22 @@ impl PointNet2Params {
         }
     }
 
-    /// A small encoder for tests and quick runs on a CPU.
+    /// The reference's encoder at half the points and half the widths: what two CPU cores
+    /// train in minutes rather than days.
+    #[must_use]
+    pub fn cpu() -> Self {
+        Self {
+            points: 512,
+            levels: vec![
+                SetAbstractionParams { share: 0.5, radius: 0.1, neighbours: 16, widths: vec![32, 32, 64] },
+                SetAbstractionParams { share: 0.25, radius: 0.2, neighbours: 32, widths: vec![64, 64, 128] },
+            ],
+            global: vec![128, 256, 512],
+            head: vec![256, 128],
+        }
+    }
+
+    /// A small encoder for tests.
     #[must_use]
     pub fn smoke() -> Self {
         Self {
@@ -98,7 +113,12 @@ impl PointNet2Params {
         }
         let mut previous = self.points;
         for (level, count) in self.levels.iter().zip(self.centroids()) {
-            if count > previous || !(level.radius > 0.0) || level.neighbours == 0 || level.widths.is_empty() {
+            if count > previous
+                || !level.radius.is_finite()
+                || level.radius <= 0.0
+                || level.neighbours == 0
+                || level.widths.is_empty()
+            {
                 return bad(
                     "encoder.levels",
                     format!(

@@ -70,6 +70,17 @@ pub struct Example {
     pub joints: Vec<f32>,
 }
 
+/// A batch as the encoder and the loss take it.
+#[derive(Debug)]
+pub struct Batch<'s> {
+    /// Each example's scene grouping.
+    pub groupings: Vec<&'s Grouping>,
+    /// The scenes' points stacked, `[B·points, 3]`.
+    pub xyz: Tensor,
+    /// The grasps' rotations, turned with their scenes.
+    pub rotations: Vec<Rotation3<f32>>,
+}
+
 /// The scenes and grasps to train on and to hold out.
 #[derive(Clone, Debug)]
 pub struct TrainingSet {
@@ -180,13 +191,8 @@ impl TrainingSet {
     }
 
     /// The encoder's input for `examples`, each scene turned by its yaw about the vertical
-    /// through the origin: groupings, stacked points `[B·points, 3]`, and the grasps' rotations
-    /// turned with them.
-    pub fn batch<'s>(
-        &'s self,
-        examples: &[&Example],
-        yaws: &[f32],
-    ) -> Result<(Vec<&'s Grouping>, Tensor, Vec<Rotation3<f32>>), ProposerError> {
+    /// through the origin, and the grasps' rotations turned with them.
+    pub fn batch<'s>(&'s self, examples: &[&Example], yaws: &[f32]) -> Result<Batch<'s>, ProposerError> {
         let mut xyz =
             Vec::with_capacity(examples.len() * self.scenes.first().map_or(0, |s| s.points.len()) * 3);
         let mut rotations = Vec::with_capacity(examples.len());
@@ -202,7 +208,7 @@ impl TrainingSet {
             groupings.push(&scene.grouping);
         }
         let rows = xyz.len() / 3;
-        Ok((groupings, Tensor::from_vec(xyz, (rows, 3), &Device::Cpu)?, rotations))
+        Ok(Batch { groupings, xyz: Tensor::from_vec(xyz, (rows, 3), &Device::Cpu)?, rotations })
     }
 
     /// Grasps per scene, train and held out: how the set is spread.

@@ -8,5 +8,5 @@
 pub mod data;
 pub mod run;
 
-pub use data::{Example, Scene, SceneParams, TrainingSet};
+pub use data::{Batch, Example, Scene, SceneParams, TrainingSet};
 pub use run::{TrainObserver, TrainParams, TrainReport, train_ipdf};

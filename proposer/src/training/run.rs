@@ -83,7 +83,8 @@ impl TrainParams {
         let bad = |what: &'static str, problem: &str| {
             Err(ProposerError::InvalidParams { what, problem: problem.into() })
         };
-        if !(self.lr > 0.0) || !(self.weight_decay >= 0.0) {
+        if !self.lr.is_finite() || self.lr <= 0.0 || !self.weight_decay.is_finite() || self.weight_decay < 0.0
+        {
             return bad("train.lr", "the learning rate must be positive and the weight decay at least 0");
         }
         if self.batch == 0 || self.checkpoint_every == 0 {
@@ -165,9 +166,9 @@ pub fn train_ipdf(
         let examples: Vec<&Example> =
             (0..train.batch).map(|_| &set.train[rng.random_range(0..set.train.len())]).collect();
         let yaws: Vec<f32> = (0..train.batch).map(|_| random_yaw(rng)).collect();
-        let (groupings, xyz, rotations) = set.batch(&examples, &yaws)?;
-        let features = ipdf.features(&groupings, &xyz)?;
-        let loss = ipdf.loss(&features, &rotations, rng)?;
+        let batch = set.batch(&examples, &yaws)?;
+        let features = ipdf.features(&batch.groupings, &batch.xyz)?;
+        let loss = ipdf.loss(&features, &batch.rotations, rng)?;
         let grads = loss.backward()?;
         let lr = train.lr_at(step);
         ipdf.store_mut().adam_step(&mut adam, &grads, lr, train.weight_decay)?;
@@ -216,9 +217,9 @@ pub fn log_likelihood(
 ) -> Result<f32, ProposerError> {
     let mut sum = 0.0f64;
     for chunk in examples.chunks(batch.max(1)) {
-        let (groupings, xyz, rotations) = set.batch(chunk, &vec![0.0; chunk.len()])?;
-        let features = ipdf.features(&groupings, &xyz)?;
-        sum += ipdf.log_density(&features, &rotations)?.iter().map(|&l| f64::from(l)).sum::<f64>();
+        let batch = set.batch(chunk, &vec![0.0; chunk.len()])?;
+        let features = ipdf.features(&batch.groupings, &batch.xyz)?;
+        sum += ipdf.log_density(&features, &batch.rotations)?.iter().map(|&l| f64::from(l)).sum::<f64>();
     }
     Ok((sum / examples.len().max(1) as f64) as f32)
 }

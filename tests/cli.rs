@@ -433,7 +433,7 @@ fn the_proposer_trains_on_a_synthesised_dataset_resumes_and_samples() {
         "2",
     ];
     let v = json(&[&train[..], &["--max-steps", "4", "--json", "--log", "warn"]].concat());
-    let r = &v["report"];
+    let r = &v["models"]["ipdf"];
     assert_eq!((r["steps"].as_u64(), r["resumed_from"].as_u64()), (Some(4), Some(0)), "{v}");
     assert!(
         r["train_log_likelihood"].as_f64().unwrap().is_finite() && r["final_loss"].as_f64().unwrap() > 0.0,
@@ -443,26 +443,31 @@ fn the_proposer_trains_on_a_synthesised_dataset_resumes_and_samples() {
         dir.path().join("ipdf.safetensors").is_file() && dir.path().join("ipdf.adam.safetensors").is_file()
     );
     let v = json(&[&train[..], &["--max-steps", "6", "--json", "--log", "warn"]].concat());
-    assert_eq!(
-        (v["report"]["steps"].as_u64(), v["report"]["resumed_from"].as_u64()),
-        (Some(6), Some(4)),
-        "{v}"
-    );
+    let r = &v["models"]["ipdf"];
+    assert_eq!((r["steps"].as_u64(), r["resumed_from"].as_u64()), (Some(6), Some(4)), "{v}");
 
+    // Rotations alone while only GraspIPDF is trained; whole grasps once GraspGlow is.
     let sample =
         ["proposer", "sample", "--models", models, "--data", data, "--object", "box-000-s0.06", "--k", "8"];
     let v = json(&[&sample[..], &["--json"]].concat());
-    let rotations = v["rotations"].as_array().unwrap();
-    assert_eq!(rotations.len(), 8, "{v}");
-    for r in rotations {
-        let q: Vec<f64> = r["rotation"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
-        assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-4, "{r}");
-        assert!(r["log_prob"].as_f64().unwrap().is_finite(), "{r}");
+    assert_eq!(v["grasps"].as_array().unwrap().len(), 8, "{v}");
+    assert!(v["grasps"][0].get("joints").is_none(), "no GraspGlow yet: {v}");
+    let v = json(&[&train[..], &["--model", "glow", "--max-steps", "3", "--json", "--log", "warn"]].concat());
+    assert_eq!(v["models"]["glow"]["steps"].as_u64(), Some(3), "{v}");
+    let v = json(&[&sample[..], &["--json"]].concat());
+    let grasps = v["grasps"].as_array().unwrap();
+    assert_eq!(grasps.len(), 8, "{v}");
+    for g in grasps {
+        let q: Vec<f64> = g["rotation"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-4, "{g}");
+        let widths = (g["translation"].as_array().unwrap().len(), g["joints"].as_array().unwrap().len());
+        assert_eq!(widths, (3, 22), "{g}");
+        assert!(g["log_prob"].as_f64().unwrap().is_finite(), "{g}");
     }
     let said = failure(&[&sample[..4], &["--data", data, "--object", "mug-000-s0.06"]].concat());
     assert!(said.contains("mug-000-s0.06") && said.contains("no valid grasps"), "{said}");
-    let said = failure(&[&train[..], &["--model", "glow"]].concat());
-    assert!(said.contains("only ipdf is built"), "{said}");
+    let said = failure(&[&train[..], &["--model", "contact"]].concat());
+    assert!(said.contains("ContactNet is not built yet"), "{said}");
 }
 
 #[test]

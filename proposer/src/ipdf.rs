@@ -12,15 +12,17 @@
 //!   softmax(score)_R · |grid| / π²`, so a uniform model has `log p = −ln π²` everywhere.
 
 use candle_core::{D, Device, Tensor};
-use nalgebra::Rotation3;
+use nalgebra::{Point3, Rotation3};
 use rand::Rng;
 use rand::distr::Distribution;
 use rand::distr::weighted::WeightedIndex;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::ProposerError;
-use crate::net::{Grouping, Linear, Mlp, Params, PointNet2, PointNet2Params};
+use crate::net::{Linear, Mlp, Params, PointNet2, PointNet2Params};
 use crate::so3::{SO3_VOLUME, equivolumetric_grid, uniform_rotation};
+use crate::training::{Batch, SceneParams, Trainable};
 
 /// GraspIPDF's shape and its training's rotation count.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,6 +37,8 @@ pub struct IpdfParams {
     pub train_rotations: usize,
     /// Level of the grid sampled and evaluated on (2: 4608 rotations).
     pub grid_level: u32,
+    /// How the scene cloud is made from the object and the table.
+    pub scene: SceneParams,
 }
 
 impl IpdfParams {
@@ -47,6 +51,7 @@ impl IpdfParams {
             head: vec![256, 256, 256],
             train_rotations: 4096,
             grid_level: 2,
+            scene: SceneParams::default(),
         }
     }
 
@@ -66,6 +71,7 @@ impl IpdfParams {
             head: vec![64, 64],
             train_rotations: 256,
             grid_level: 2,
+            scene: SceneParams::default(),
         }
     }
 
@@ -146,33 +152,15 @@ impl GraspIpdf {
         Ok(Self { params, store, encoder, feature_in, query_in, head, grid, grid_queries })
     }
 
-    /// Its shape.
-    #[must_use]
-    pub fn params(&self) -> &IpdfParams {
-        &self.params
-    }
-
-    /// Its parameters (what Adam steps and a checkpoint stores).
-    #[must_use]
-    pub fn store(&self) -> &Params {
-        &self.store
-    }
-
-    /// Its parameters, mutably.
-    pub fn store_mut(&mut self) -> &mut Params {
-        &mut self.store
-    }
-
     /// The grid it samples from and evaluates on.
     #[must_use]
     pub fn grid(&self) -> &[Rotation3<f32>] {
         &self.grid
     }
 
-    /// One feature per cloud, `[B, feature]`; `xyz` is `[B·points, 3]` (see
-    /// [`PointNet2::forward`]).
-    pub fn features(&self, groupings: &[&Grouping], xyz: &Tensor) -> Result<Tensor, ProposerError> {
-        self.encoder.forward(groupings, xyz)
+    /// One feature per scene cloud, `[B, feature]`.
+    pub fn features(&self, clouds: &[Vec<Point3<f32>>]) -> Result<Tensor, ProposerError> {
+        self.encoder.forward(clouds)
     }
 
     /// Scores `[B, Q]` of `queries` (encoded rotations, `[B, Q, width]`, or `[Q, width]`
@@ -198,7 +186,7 @@ impl GraspIpdf {
     /// The training loss of one batch: `truth[b]` is cloud `b`'s true rotation; each sample's
     /// softmax runs over `train_rotations − 1` uniform rotations from `rng` and the true one.
     /// Returns the mean negative log-probability (a scalar tensor to differentiate).
-    pub fn loss(
+    pub fn softmax_loss(
         &self,
         features: &Tensor,
         truth: &[Rotation3<f32>],
@@ -270,6 +258,40 @@ impl GraspIpdf {
     }
 }
 
+impl Trainable for GraspIpdf {
+    const NAME: &'static str = "ipdf";
+    const FORMAT: &'static str = "unidex-ipdf/1";
+    type Shape = IpdfParams;
+
+    fn build(shape: IpdfParams, rng: &mut ChaCha8Rng) -> Result<Self, ProposerError> {
+        Self::new(shape, rng)
+    }
+
+    fn shape(&self) -> &IpdfParams {
+        &self.params
+    }
+
+    fn points(&self) -> usize {
+        self.params.encoder.points
+    }
+
+    fn store(&self) -> &Params {
+        &self.store
+    }
+
+    fn store_mut(&mut self) -> &mut Params {
+        &mut self.store
+    }
+
+    fn loss(&self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Tensor, ProposerError> {
+        self.softmax_loss(&self.features(&batch.clouds)?, &batch.rotations, rng)
+    }
+
+    fn log_likelihood(&self, batch: &Batch) -> Result<Vec<f32>, ProposerError> {
+        self.log_density(&self.features(&batch.clouds)?, &batch.rotations)
+    }
+}
+
 /// The query encoding of `rotations`, `[n, 18·fourier_components]`.
 pub fn encode(rotations: &[Rotation3<f32>], fourier_components: usize) -> Result<Tensor, ProposerError> {
     let width = 18 * fourier_components;
@@ -295,13 +317,14 @@ pub fn encode(rotations: &[Rotation3<f32>], fourier_components: usize) -> Result
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::{Point3, Vector3};
+    use nalgebra::Vector3;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use unidex_common::optim::Adam;
 
     use super::*;
     use crate::so3::angle_between;
+    use crate::training::Trainable;
 
     /// Two scenes, each with one true rotation: the model learns to put its density there, and
     /// its samples come from near it — the density is conditional on the cloud.
@@ -330,24 +353,19 @@ mod tests {
                 )
             })
             .collect();
-        let scenes = [&tall, &flat];
-        let groupings: Vec<Grouping> =
-            scenes.iter().map(|s| Grouping::new(s, &params.encoder).unwrap()).collect();
+        let clouds = [tall, flat];
         let truth = [
             Rotation3::from_axis_angle(&Vector3::x_axis(), 1.5),
             Rotation3::from_axis_angle(&Vector3::y_axis(), 2.5),
         ];
-        let xyz: Vec<f32> = scenes.iter().flat_map(|s| s.iter().flat_map(|p| [p.x, p.y, p.z])).collect();
-        let xyz = Tensor::from_vec(xyz, (2 * n, 3), &Device::Cpu).unwrap();
-        let g: Vec<&Grouping> = groupings.iter().collect();
         let mut adam = Adam::new(ipdf.store().len(), 0.9, 0.999, 1e-8);
-        let before = ipdf.log_density(&ipdf.features(&g, &xyz).unwrap(), &truth).unwrap();
+        let before = ipdf.log_density(&ipdf.features(&clouds).unwrap(), &truth).unwrap();
         for _ in 0..400 {
-            let features = ipdf.features(&g, &xyz).unwrap();
-            let grads = ipdf.loss(&features, &truth, rng).unwrap().backward().unwrap();
+            let features = ipdf.features(&clouds).unwrap();
+            let grads = ipdf.softmax_loss(&features, &truth, rng).unwrap().backward().unwrap();
             ipdf.store_mut().adam_step(&mut adam, &grads, 3e-3, 0.0).unwrap();
         }
-        let features = ipdf.features(&g, &xyz).unwrap();
+        let features = ipdf.features(&clouds).unwrap();
         let after = ipdf.log_density(&features, &truth).unwrap();
         let uniform = -(SO3_VOLUME.ln() as f32);
         assert!(

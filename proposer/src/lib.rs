@@ -8,15 +8,17 @@
 //! - [`net`]: the models' building blocks on candle — parameters over one flat buffer,
 //!   linear layers, PointNet++.
 //! - [`ipdf`]: GraspIPDF, the density of the hand's rotation given the scene (§B.1).
+//! - [`glow`]: GraspGlow, the flow over the translation and joints given the rotation.
 //! - [`training`]: the training sets made from synthesis datasets, and the training loop
 //!   with its checkpoints.
 //! - [`ProposerError`]: what can go wrong, for every part of the crate.
 //!
-//! GraspGlow, ContactNet, test-time adaptation and the zenoh queryable that serves goals are
-//! not built yet.
+//! ContactNet, test-time adaptation, the baselines and the zenoh queryable that serves goals
+//! are not built yet.
 #![deny(missing_docs)]
 
 mod error;
+pub mod glow;
 pub mod ipdf;
 pub mod net;
 pub mod so3;

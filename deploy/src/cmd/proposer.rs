@@ -1,8 +1,9 @@
 //! `unidex proposer`: the goal proposal models (UniDexGrasp §B.1) trained on synthesis
-//! datasets, and sampled. GraspIPDF (the hand's rotation given the scene) is built; GraspGlow,
-//! ContactNet and test-time adaptation are not yet, and are refused by name.
+//! datasets, and sampled. GraspIPDF (the hand's rotation given the scene) and GraspGlow (its
+//! translation and joints given the rotation) are built; ContactNet and test-time adaptation
+//! are not yet, and are refused by name.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -13,9 +14,14 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_common::objects::{Manifest, bundled_set};
-use unidex_proposer::ipdf::IpdfParams;
-use unidex_proposer::training::run::{WEIGHTS_FILE, load_ipdf};
-use unidex_proposer::training::{SceneParams, TrainObserver, TrainParams, TrainingSet, train_ipdf};
+use unidex_proposer::glow::{GlowParams, GraspGlow};
+use unidex_proposer::ipdf::{GraspIpdf, IpdfParams};
+use unidex_proposer::so3::SO3_VOLUME;
+use unidex_proposer::training;
+use unidex_proposer::training::run::weights_file;
+use unidex_proposer::training::{
+    Scene, SceneParams, TrainObserver, TrainParams, TrainReport, Trainable, TrainingSet, load,
+};
 
 /// `unidex proposer ...`.
 #[derive(Subcommand, Clone, Debug)]
@@ -24,8 +30,9 @@ pub enum ProposerCommand {
     /// holding out a share of the grasps. Checkpoints go to `--out`; a rerun into the same
     /// directory resumes; Ctrl-C checkpoints and stops.
     Train(TrainArgs),
-    /// Draw K hand rotations from a trained GraspIPDF for one object of a dataset (in the
-    /// dataset's settled pose), each with its log-density.
+    /// Draw K grasps for one object of a dataset (in the dataset's settled pose): rotations
+    /// from GraspIPDF and, where the models directory has GraspGlow, the translation (table
+    /// frame) and joints for each, with their log-probabilities.
     Sample(SampleArgs),
 }
 
@@ -34,8 +41,10 @@ pub enum ProposerCommand {
 pub enum Model {
     /// GraspIPDF: the density of the hand root's rotation given the scene's point cloud.
     Ipdf,
-    /// GraspGlow: translation and joints given the rotation (not built yet).
+    /// GraspGlow: the flow over the translation and joints given the rotation.
     Glow,
+    /// GraspIPDF, then GraspGlow.
+    All,
     /// ContactNet, for test-time adaptation (not built yet).
     Contact,
 }
@@ -52,14 +61,14 @@ pub struct TrainArgs {
     /// The models directory: checkpoints are written and resumed here.
     #[arg(long)]
     out: PathBuf,
-    /// Model size: `paper` (the reference's), `cpu` (half its points and widths, for a CPU)
-    /// or `smoke` (tiny, for tests).
+    /// Model sizes: `paper` (the reference's), `cpu` (fewer points and narrower encoders, for
+    /// a CPU) or `smoke` (tiny, for tests).
     #[arg(long, default_value = "paper")]
     preset: String,
-    /// Train to this many steps [default: 20000].
+    /// Train each model to this many steps [default: 20000].
     #[arg(long)]
     max_steps: Option<usize>,
-    /// Grasps per step [default: the reference's 16].
+    /// Grasps per step [default: the reference's, 16 for GraspIPDF and 64 for GraspGlow].
     #[arg(long)]
     batch: Option<usize>,
     /// Steps between checkpoints [default: 500].
@@ -88,7 +97,7 @@ pub struct SampleArgs {
     /// The object's id, e.g. `mug-000-s0.08`.
     #[arg(long)]
     object: String,
-    /// Rotations to draw.
+    /// Grasps to draw.
     #[arg(long, default_value_t = 64)]
     k: usize,
     /// Seeds the draw.
@@ -118,14 +127,53 @@ fn object_set(name: &str) -> anyhow::Result<Manifest> {
 }
 
 fn train(args: &TrainArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.model == Model::Ipdf,
-        "--model {:?}: only ipdf is built so far (GraspGlow and ContactNet are not)",
-        args.model
-    );
-    let model = IpdfParams::preset(&args.preset)?;
-    let scene = SceneParams::default();
-    let defaults = TrainParams::ipdf();
+    anyhow::ensure!(args.model != Model::Contact, "--model contact: ContactNet is not built yet");
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let objects = object_set(&args.objects)?;
+    let stop = super::roles::stop_on_signal()?;
+    let mut reports = serde_json::Map::new();
+    if matches!(args.model, Model::Ipdf | Model::All) {
+        let shape = IpdfParams::preset(&args.preset)?;
+        let (points, scene) = (shape.encoder.points, shape.scene.clone());
+        let report =
+            train_one::<GraspIpdf>(args, &objects, &shape, points, &scene, TrainParams::ipdf(), &stop)?;
+        let mut value = serde_json::to_value(report)?;
+        value["uniform_log_likelihood"] = json!(-(SO3_VOLUME.ln()));
+        reports.insert("ipdf".into(), value);
+    }
+    if matches!(args.model, Model::Glow | Model::All) && !stop.load(Ordering::Relaxed) {
+        let shape = GlowParams::preset(&args.preset)?;
+        let (points, scene) = (shape.points, shape.scene.clone());
+        let report =
+            train_one::<GraspGlow>(args, &objects, &shape, points, &scene, TrainParams::glow(), &stop)?;
+        reports.insert("glow".into(), serde_json::to_value(report)?);
+    }
+    // Both models hold out the same grasps (a hash of object and index), so the whole
+    // grasp's log-likelihood is the sum of the two means.
+    let ours = ["ipdf", "glow"]
+        .iter()
+        .map(|m| reports.get(*m).and_then(|r| r["held_out_log_likelihood"].as_f64()))
+        .sum::<Option<f64>>();
+    let value = json!({ "preset": args.preset, "out": args.out, "data": args.data, "models": reports,
+        "held_out_log_likelihood": { "ours": ours } });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&value)?);
+    } else {
+        print_report(&value);
+    }
+    Ok(())
+}
+
+/// Trains one model with the arguments' overrides of its `defaults`.
+fn train_one<M: Trainable>(
+    args: &TrainArgs,
+    objects: &Manifest,
+    shape: &M::Shape,
+    points: usize,
+    scene: &SceneParams,
+    defaults: TrainParams,
+    stop: &Arc<AtomicBool>,
+) -> anyhow::Result<TrainReport> {
     let params = TrainParams {
         steps: args.max_steps.unwrap_or(defaults.steps),
         batch: args.batch.unwrap_or(defaults.batch),
@@ -133,59 +181,40 @@ fn train(args: &TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         ..defaults
     };
-    let set = TrainingSet::load(
-        &args.data,
-        &object_set(&args.objects)?,
-        &scene,
-        &model.encoder,
-        params.held_out_share,
-    )?;
+    let set = TrainingSet::load(&args.data, objects, scene, points, params.held_out_share)?;
     tracing::info!(
+        model = M::NAME,
         scenes = set.scenes.len(),
         train = set.train.len(),
         held_out = set.held_out.len(),
-        model = %serde_json::to_string(&model)?,
+        shape = %serde_json::to_string(shape)?,
         train_params = %serde_json::to_string(&params)?,
-        "training GraspIPDF"
+        "training"
     );
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let progress = Progress::new(super::roles::stop_on_signal()?);
-    let report = train_ipdf(&set, &model, &scene, &params, &args.out, &progress)?;
+    let progress = Progress::new(M::NAME, Arc::clone(stop));
+    let report = training::train::<M>(&set, shape, &params, &args.out, &progress)?;
     progress.bar.finish_and_clear();
-    let value = json!({
-        "model": "ipdf",
-        "preset": args.preset,
-        "out": args.out,
-        "report": report,
-        "data": args.data,
-        "scenes": set.scenes.len(),
-    });
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&value)?);
-    } else {
-        print_report(&value, &args.out.join(WEIGHTS_FILE));
-    }
-    Ok(())
+    Ok(report)
 }
 
-fn print_report(v: &serde_json::Value, weights: &Path) {
-    let r = &v["report"];
+fn print_report(v: &serde_json::Value) {
+    for (name, r) in v["models"].as_object().into_iter().flatten() {
+        println!(
+            "{name}: step {} (resumed from {}), {} parameters; {} grasps trained on, {} held out",
+            r["steps"], r["resumed_from"], r["parameters"], r["train_grasps"], r["held_out_grasps"]
+        );
+        println!(
+            "  log-likelihood: held out {}, trained on {}; final loss {}, {} s a step",
+            r["held_out_log_likelihood"], r["train_log_likelihood"], r["final_loss"], r["seconds_per_step"]
+        );
+        if let Some(u) = r.get("uniform_log_likelihood") {
+            println!("  a uniform rotation density scores {u}");
+        }
+    }
     println!(
-        "GraspIPDF: step {} (resumed from {}), {} parameters, weights {}",
-        r["steps"],
-        r["resumed_from"],
-        r["parameters"],
-        weights.display()
+        "held-out log-likelihood of whole grasps (GraspIPDF + GraspGlow): {}",
+        v["held_out_log_likelihood"]["ours"]
     );
-    println!(
-        "grasps: {} trained on, {} held out, over {} scenes",
-        r["train_grasps"], r["held_out_grasps"], v["scenes"]
-    );
-    println!(
-        "log p(R | X): held out {}, trained on {}, uniform {}",
-        r["held_out_log_likelihood"], r["train_log_likelihood"], r["uniform_log_likelihood"]
-    );
-    println!("final loss {}, {} s a step", r["final_loss"], r["seconds_per_step"]);
 }
 
 /// A progress bar over the steps, and the stop flag Ctrl-C sets.
@@ -195,13 +224,14 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(stop: Arc<AtomicBool>) -> Self {
+    fn new(model: &str, stop: Arc<AtomicBool>) -> Self {
         let bar = ProgressBar::new(0);
         bar.set_style(
-            ProgressStyle::with_template("train [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}")
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}")
                 .expect("a valid template")
                 .progress_chars("=> "),
         );
+        bar.set_prefix(model.to_owned());
         Self { bar, stop }
     }
 }
@@ -231,38 +261,49 @@ impl TrainObserver for Progress {
 }
 
 fn sample(args: &SampleArgs) -> anyhow::Result<()> {
-    let ipdf = load_ipdf(&args.models.join(WEIGHTS_FILE))?;
-    let scene = SceneParams::default();
-    let set = TrainingSet::load(
-        std::slice::from_ref(&args.data),
-        &object_set(&args.objects)?,
-        &scene,
-        &ipdf.params().encoder,
-        0.0,
-    )?;
-    let (index, found) =
-        set.scenes.iter().enumerate().find(|(_, s)| s.object_id == args.object).with_context(|| {
+    let ipdf: GraspIpdf = load(&weights_file::<GraspIpdf>(&args.models))?;
+    let glow_path = weights_file::<GraspGlow>(&args.models);
+    let glow: Option<GraspGlow> = glow_path.exists().then(|| load(&glow_path)).transpose()?;
+    let objects = object_set(&args.objects)?;
+    let scene_of = |points: usize, scene: &SceneParams| -> anyhow::Result<Scene> {
+        let set = TrainingSet::load(std::slice::from_ref(&args.data), &objects, scene, points, 0.0)?;
+        set.scenes.into_iter().find(|s| s.object_id == args.object).with_context(|| {
             format!("object {:?} has no valid grasps in {}", args.object, args.data.display())
-        })?;
-    let example = set.train.iter().find(|e| e.scene == index).expect("a scene has grasps");
-    let batch = set.batch(&[example], &[0.0])?;
-    let features = ipdf.features(&batch.groupings, &batch.xyz)?;
-    let draws = ipdf.sample(&features, args.k, &mut ChaCha8Rng::seed_from_u64(args.seed))?.remove(0);
+        })
+    };
+    let shape = ipdf.shape();
+    let scene = scene_of(shape.encoder.points, &shape.scene)?;
+    let rng = &mut ChaCha8Rng::seed_from_u64(args.seed);
+    let features = ipdf.features(std::slice::from_ref(&scene.points))?;
+    let draws = ipdf.sample(&features, args.k, rng)?.remove(0);
+    let rotations: Vec<_> = draws.iter().map(|d| d.rotation).collect();
+    let rest = match &glow {
+        Some(glow) => {
+            let scene = scene_of(glow.shape().points, &glow.shape().scene)?;
+            Some(glow.sample(&scene.points, &rotations, rng)?)
+        }
+        None => None,
+    };
     let rows: Vec<_> = draws
         .iter()
-        .map(|d| {
+        .enumerate()
+        .map(|(i, d)| {
             let q = nalgebra::UnitQuaternion::from_rotation_matrix(&d.rotation);
-            json!({ "rotation": [q.w, q.i, q.j, q.k], "log_prob": d.log_prob })
+            let mut row = json!({ "rotation": [q.w, q.i, q.j, q.k], "log_prob_rotation": d.log_prob });
+            if let Some(rest) = &rest {
+                let t = rest[i].translation + scene.centre;
+                row["translation"] = json!([t.x, t.y, t.z]);
+                row["joints"] = json!(rest[i].joints);
+                row["log_prob"] = json!(d.log_prob + rest[i].log_prob);
+            }
+            row
         })
         .collect();
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&json!({ "object": found.object_id, "rotations": rows }))?
-        );
+        println!("{}", serde_json::to_string_pretty(&json!({ "object": scene.object_id, "grasps": rows }))?);
     } else {
         for row in &rows {
-            println!("{} {}", row["rotation"], row["log_prob"]);
+            println!("{row}");
         }
     }
     Ok(())

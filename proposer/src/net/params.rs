@@ -104,6 +104,28 @@ impl Params {
         Ok(norm)
     }
 
+    /// Sets tensor `name` to `values` (a data-dependent initialisation).
+    pub fn set(&mut self, name: &str, values: &[f32]) -> Result<(), ProposerError> {
+        let Some(i) = self.layout.specs().iter().position(|s| s.name == name) else {
+            return Err(ProposerError::InvalidParams {
+                what: "params",
+                problem: format!("no tensor {name:?}"),
+            });
+        };
+        let spec = &self.layout.specs()[i];
+        if values.len() != spec.len() {
+            return Err(PolicyError::shape(
+                name.to_owned(),
+                format!("{:?}", spec.shape),
+                values.len().to_string(),
+            )
+            .into());
+        }
+        self.values[spec.range()].copy_from_slice(values);
+        self.vars[i].set(&Tensor::from_slice(values, spec.shape.as_slice(), &Device::Cpu)?)?;
+        Ok(())
+    }
+
     /// The weights as safetensors bytes, tensors by name, with `metadata`.
     pub fn to_safetensors(&self, metadata: HashMap<String, String>) -> Result<Vec<u8>, ProposerError> {
         Ok(serialize(&layout_blobs(&self.layout, &self.values, ""), metadata)?)

@@ -2,13 +2,13 @@
 //! sampling of centroids, a ball query of neighbours, a shared MLP on each neighbour's offset
 //! and features, max-pool), then one global level and a head, to one feature per cloud.
 //!
-//! Which points are centroids and neighbours depends only on distances, so a [`Grouping`] is
-//! computed once per cloud and holds for the cloud turned or moved as a whole: the training
-//! loop's random yaw changes the coordinates fed to [`PointNet2::forward`], not the grouping.
+//! The grouping ([`Grouping`]: which points are centroids, which their neighbours) is plain
+//! index work on the CPU, done per cloud in parallel before the network's tensors are built.
 
 use candle_core::{Device, Tensor};
 use nalgebra::Point3;
 use rand::Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use unidex_common::objects::farthest_point_sampling;
 
@@ -223,16 +223,19 @@ impl PointNet2 {
         &self.params
     }
 
-    /// One feature per cloud, `[B, feature]`: `xyz` is the B clouds' points stacked,
-    /// `[B·points, 3]`, and `groupings` their groupings in the same order.
-    pub fn forward(&self, groupings: &[&Grouping], xyz: &Tensor) -> Result<Tensor, ProposerError> {
+    /// One feature per cloud, `[B, feature]`; every cloud has the encoder's `points`.
+    pub fn forward(&self, clouds: &[Vec<Point3<f32>>]) -> Result<Tensor, ProposerError> {
+        let groupings =
+            clouds.par_iter().map(|c| Grouping::new(c, &self.params)).collect::<Result<Vec<_>, _>>()?;
+        let groupings: Vec<&Grouping> = groupings.iter().collect();
+        let xyz = stack(clouds)?;
         let batch = groupings.len();
         let mut points = xyz.clone();
         let mut features: Option<Tensor> = None;
         let mut previous = self.params.points;
         for (l, (mlp, level)) in self.levels.iter().zip(&self.params.levels).enumerate() {
             let (centroids, neighbours) =
-                (gather(groupings, l, 0, previous), gather(groupings, l, 1, previous));
+                (gather(&groupings, l, 0, previous), gather(&groupings, l, 1, previous));
             let count = centroids.len() / batch;
             let k = level.neighbours;
             let centroids = Tensor::from_vec(centroids, batch * count, &Device::Cpu)?;
@@ -270,6 +273,13 @@ impl PointNet2 {
     }
 }
 
+/// The clouds' points stacked, `[Σ points, 3]`.
+pub fn stack(clouds: &[Vec<Point3<f32>>]) -> Result<Tensor, ProposerError> {
+    let xyz: Vec<f32> = clouds.iter().flat_map(|c| c.iter().flat_map(|p| [p.x, p.y, p.z])).collect();
+    let rows = xyz.len() / 3;
+    Ok(Tensor::from_vec(xyz, (rows, 3), &Device::Cpu)?)
+}
+
 /// Level `l`'s centroid (`which` 0) or neighbour (1) indices of every cloud, offset into the
 /// stacked points of the level before (`previous` points a cloud).
 fn gather(groupings: &[&Grouping], l: usize, which: usize, previous: usize) -> Vec<u32> {
@@ -304,12 +314,6 @@ mod tests {
             .collect()
     }
 
-    fn stacked(clouds: &[&[Point3<f32>]]) -> Tensor {
-        let xyz: Vec<f32> = clouds.iter().flat_map(|c| c.iter().flat_map(|p| [p.x, p.y, p.z])).collect();
-        let rows = xyz.len() / 3;
-        Tensor::from_vec(xyz, (rows, 3), &Device::Cpu).unwrap()
-    }
-
     #[test]
     fn the_ball_query_keeps_neighbours_within_the_radius_and_pads_with_the_first() {
         let params = PointNet2Params::smoke();
@@ -328,23 +332,19 @@ mod tests {
         assert!(short.unwrap_err().to_string().contains("takes 128 points"));
     }
 
-    /// Clouds in a batch do not see each other, and a grouping holds for its cloud turned.
+    /// Clouds in a batch do not see each other.
     #[test]
-    fn features_are_per_cloud_and_a_grouping_holds_under_a_turn() {
+    fn features_are_per_cloud() {
         let params = PointNet2Params::smoke();
         let mut store = Params::new();
         let net = PointNet2::new(&mut store, "enc", &params, &mut ChaCha8Rng::seed_from_u64(2)).unwrap();
         let (a, b) = (cloud(params.points, 3), cloud(params.points, 4));
-        let (ga, gb) = (Grouping::new(&a, &params).unwrap(), Grouping::new(&b, &params).unwrap());
-        let both: Vec<Vec<f32>> = net.forward(&[&ga, &gb], &stacked(&[&a, &b])).unwrap().to_vec2().unwrap();
-        let alone: Vec<Vec<f32>> = net.forward(&[&gb], &stacked(&[&b])).unwrap().to_vec2().unwrap();
+        let both: Vec<Vec<f32>> = net.forward(&[a, b.clone()]).unwrap().to_vec2().unwrap();
+        let alone: Vec<Vec<f32>> = net.forward(&[b]).unwrap().to_vec2().unwrap();
         assert_eq!(both[0].len(), params.feature());
         for (x, y) in both[1].iter().zip(&alone[0]) {
             assert!((x - y).abs() < 1e-5);
         }
-        let turn = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), 1.1);
-        let turned: Vec<Point3<f32>> = a.iter().map(|p| turn * p).collect();
-        assert_eq!(Grouping::new(&turned, &params).unwrap(), ga);
     }
 
     #[test]
@@ -353,8 +353,7 @@ mod tests {
         let mut store = Params::new();
         let net = PointNet2::new(&mut store, "enc", &params, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
         let a = cloud(params.points, 6);
-        let g = Grouping::new(&a, &params).unwrap();
-        let out = net.forward(&[&g], &stacked(&[&a])).unwrap();
+        let out = net.forward(&[a]).unwrap();
         let grads = out.sum_all().unwrap().backward().unwrap();
         let names: Vec<&str> = store.layout().specs().iter().map(|s| s.name.as_str()).collect();
         assert!(names.contains(&"enc.sa0.0.weight") && names.contains(&"enc.head.0.bias"), "{names:?}");

@@ -1,5 +1,5 @@
 //! A training set: the valid grasps of synthesis datasets ([`crate::synth::dataset`]) and the
-//! scene each was made in.
+//! scene each was made in, as every proposal model reads them.
 //!
 //! A scene is the object's surface cloud in its settled pose plus points of the table around
 //! it, in the table frame (z up, table at z = 0) moved so the object's centre is over the
@@ -10,14 +10,12 @@ use std::collections::HashMap;
 use std::f32::consts::TAU;
 use std::path::{Path, PathBuf};
 
-use candle_core::{Device, Tensor};
 use nalgebra::{Point3, Rotation3, Vector3};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use unidex_common::objects::{Manifest, SamplingParams};
 
 use crate::ProposerError;
-use crate::net::{Grouping, PointNet2Params};
 use crate::synth::dataset::{DatasetManifest, ObjectGrasps};
 
 /// How a scene cloud is made.
@@ -53,8 +51,8 @@ pub struct Scene {
     pub object_id: String,
     /// The cloud: object points then table points, the object centred over the origin.
     pub points: Vec<Point3<f32>>,
-    /// Its PointNet++ grouping.
-    pub grouping: Grouping,
+    /// Where the origin of the scene is in the table frame (the object's centre, at z = 0).
+    pub centre: Vector3<f32>,
 }
 
 /// One valid grasp, in its scene's frame.
@@ -70,15 +68,17 @@ pub struct Example {
     pub joints: Vec<f32>,
 }
 
-/// A batch as the encoder and the loss take it.
-#[derive(Debug)]
-pub struct Batch<'s> {
-    /// Each example's scene grouping.
-    pub groupings: Vec<&'s Grouping>,
-    /// The scenes' points stacked, `[B·points, 3]`.
-    pub xyz: Tensor,
-    /// The grasps' rotations, turned with their scenes.
+/// Examples as the models take them: each scene's cloud and its grasp, turned together.
+#[derive(Clone, Debug, Default)]
+pub struct Batch {
+    /// Each example's scene cloud.
+    pub clouds: Vec<Vec<Point3<f32>>>,
+    /// The hand root's rotations.
     pub rotations: Vec<Rotation3<f32>>,
+    /// The hand root's positions (the object's centre over the origin).
+    pub translations: Vec<Vector3<f32>>,
+    /// The joints.
+    pub joints: Vec<Vec<f32>>,
 }
 
 /// The scenes and grasps to train on and to hold out.
@@ -96,13 +96,14 @@ pub struct TrainingSet {
 
 impl TrainingSet {
     /// The valid grasps of the dataset directories `dirs`, their objects looked up in
-    /// `objects`; `held_out_share` of them held out. A file that is not a dataset file, an
-    /// object the manifest lacks, or hands with different joints are errors naming them.
+    /// `objects`, each scene a cloud of `points`; `held_out_share` of the grasps held out. A
+    /// file that is not a dataset file, an object the manifest lacks, or hands with different
+    /// joints are errors naming them.
     pub fn load(
         dirs: &[PathBuf],
         objects: &Manifest,
         scene: &SceneParams,
-        encoder: &PointNet2Params,
+        points: usize,
         held_out_share: f32,
     ) -> Result<Self, ProposerError> {
         if !(0.0..1.0).contains(&scene.table_share) {
@@ -118,7 +119,7 @@ impl TrainingSet {
             for object in &manifest.objects {
                 let path = dir.join(&object.file);
                 let grasps = ObjectGrasps::read(&path)?;
-                set.add(&grasps, objects, scene, encoder, held_out_share).map_err(|e| e.with_path(&path))?;
+                set.add(&grasps, objects, scene, points, held_out_share).map_err(|e| e.with_path(&path))?;
             }
         }
         if set.train.is_empty() {
@@ -134,7 +135,7 @@ impl TrainingSet {
         grasps: &ObjectGrasps,
         objects: &Manifest,
         params: &SceneParams,
-        encoder: &PointNet2Params,
+        points: usize,
         held_out_share: f32,
     ) -> Result<(), ProposerError> {
         let valid: Vec<(usize, _)> = grasps.grasps.iter().enumerate().filter(|(_, g)| g.valid).collect();
@@ -154,8 +155,8 @@ impl TrainingSet {
         let entry = objects
             .get(&grasps.object_id)
             .map_err(|e| ProposerError::from(e).with_object(&grasps.object_id))?;
-        let table_points = params.table_points(encoder.points);
-        let object_points = encoder.points - table_points;
+        let table_points = params.table_points(points);
+        let object_points = points - table_points;
         let cloud =
             entry.point_cloud(&SamplingParams { points: object_points, ..SamplingParams::default() })?;
         if cloud.points.len() != object_points {
@@ -168,11 +169,10 @@ impl TrainingSet {
             });
         }
         let centre = Vector3::new(pose.translation.x, pose.translation.y, 0.0);
-        let mut points: Vec<Point3<f32>> = cloud.points.iter().map(|p| pose * p - centre).collect();
-        points.extend(table_disc(table_points, params.table_reach * entry.scale));
-        let grouping = Grouping::new(&points, encoder)?;
+        let mut cloud: Vec<Point3<f32>> = cloud.points.iter().map(|p| pose * p - centre).collect();
+        cloud.extend(table_disc(table_points, params.table_reach * entry.scale));
         let scene = self.scenes.len();
-        self.scenes.push(Scene { object_id: grasps.object_id.clone(), points, grouping });
+        self.scenes.push(Scene { object_id: grasps.object_id.clone(), points: cloud, centre });
         for (i, g) in valid {
             let root = g.root::<f32>();
             let example = Example {
@@ -190,25 +190,19 @@ impl TrainingSet {
         Ok(())
     }
 
-    /// The encoder's input for `examples`, each scene turned by its yaw about the vertical
-    /// through the origin, and the grasps' rotations turned with them.
-    pub fn batch<'s>(&'s self, examples: &[&Example], yaws: &[f32]) -> Result<Batch<'s>, ProposerError> {
-        let mut xyz =
-            Vec::with_capacity(examples.len() * self.scenes.first().map_or(0, |s| s.points.len()) * 3);
-        let mut rotations = Vec::with_capacity(examples.len());
-        let mut groupings = Vec::with_capacity(examples.len());
+    /// `examples` with each scene turned by its yaw about the vertical through the origin,
+    /// and the grasps turned with them.
+    #[must_use]
+    pub fn batch(&self, examples: &[&Example], yaws: &[f32]) -> Batch {
+        let mut batch = Batch::default();
         for (e, &yaw) in examples.iter().zip(yaws) {
             let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
-            let scene = &self.scenes[e.scene];
-            xyz.extend(scene.points.iter().flat_map(|p| {
-                let q = turn * p;
-                [q.x, q.y, q.z]
-            }));
-            rotations.push(turn * e.rotation);
-            groupings.push(&scene.grouping);
+            batch.clouds.push(self.scenes[e.scene].points.iter().map(|p| turn * p).collect());
+            batch.rotations.push(turn * e.rotation);
+            batch.translations.push(turn * e.translation);
+            batch.joints.push(e.joints.clone());
         }
-        let rows = xyz.len() / 3;
-        Ok(Batch { groupings, xyz: Tensor::from_vec(xyz, (rows, 3), &Device::Cpu)?, rotations })
+        batch
     }
 
     /// Grasps per scene, train and held out: how the set is spread.

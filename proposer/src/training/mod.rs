@@ -2,11 +2,12 @@
 //!
 //! - [`data`]: [`TrainingSet`] — the valid grasps of one or more dataset directories, each
 //!   object's scene cloud (object and table) with its PointNet++ grouping, a held-out part.
-//! - [`run`]: [`train_ipdf`] — the training loop (Adam with L2 weight decay, the learning rate
-//!   halved on a schedule, random yaw), its checkpoints and resume, the held-out figure.
+//! - [`run`]: [`train`] — the loop every model shares through [`Trainable`] (Adam with L2
+//!   weight decay, the learning rate halved on a schedule, random yaw), its checkpoints and
+//!   resume, the held-out log-likelihood.
 
 pub mod data;
 pub mod run;
 
 pub use data::{Batch, Example, Scene, SceneParams, TrainingSet};
-pub use run::{TrainObserver, TrainParams, TrainReport, train_ipdf};
+pub use run::{TrainObserver, TrainParams, TrainReport, Trainable, load, train};

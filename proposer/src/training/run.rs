@@ -1,40 +1,75 @@
-//! The training loop of GraspIPDF: batches drawn with replacement from the training grasps,
-//! each scene turned by a random yaw (the reference places its objects at a random yaw),
-//! Adam with torch's L2 weight decay, the learning rate halved every `lr_halving_steps`
-//! (the reference: lr 1e-3, weight decay 1e-4, halved every 4000 iterations, batch 16).
+//! The training loop every proposal model shares ([`Trainable`]): batches drawn with
+//! replacement from the training grasps, each scene turned by a random yaw (the reference
+//! places its objects at a random yaw), Adam with torch's L2 weight decay, the learning rate
+//! halved every `lr_halving_steps` (the reference: lr 1e-3, weight decay 1e-4, halved every
+//! 4000 iterations; batch 16 for GraspIPDF, 64 for GraspGlow).
 //!
-//! A checkpoint is two files in the output directory, each written whole or not at all: the
-//! weights ([`WEIGHTS_FILE`], safetensors with the model's shape as metadata, readable from
-//! Python) and Adam's moments ([`OPTIMIZER_FILE`]). A run into a directory that holds them
+//! A checkpoint is two files in the models directory, each written whole or not at all: the
+//! weights (`{name}.safetensors`, with the model's shape as metadata, readable from Python)
+//! and Adam's moments (`{name}.adam.safetensors`). A run into a directory that holds them
 //! resumes at their step; each step's batch is drawn from the seed and the step alone, so a
 //! resumed run trains on the same batches as one that never stopped.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use candle_core::Tensor;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 use unidex_common::atomic_file::write_atomically;
 use unidex_common::optim::Adam;
 use unidex_common::policy::PolicyError;
 use unidex_common::policy::layout::Reader;
 
-use super::data::{Example, SceneParams, TrainingSet, random_yaw};
+use super::data::{Batch, Example, TrainingSet, random_yaw};
 use crate::ProposerError;
-use crate::ipdf::{GraspIpdf, IpdfParams};
-use crate::so3::SO3_VOLUME;
+use crate::net::Params;
 
-/// The `format` metadata of GraspIPDF weights files.
-pub const WEIGHTS_FORMAT: &str = "unidex-ipdf/1";
-/// GraspIPDF's weights in a models directory.
-pub const WEIGHTS_FILE: &str = "ipdf.safetensors";
-/// GraspIPDF's optimiser state in a models directory.
-pub const OPTIMIZER_FILE: &str = "ipdf.adam.safetensors";
+/// A model the loop can train, checkpoint and evaluate.
+pub trait Trainable: Sized {
+    /// Its name: the files `{NAME}.safetensors` and `{NAME}.adam.safetensors`.
+    const NAME: &'static str;
+    /// The `format` metadata of its weights files.
+    const FORMAT: &'static str;
+    /// Its shape, stored with the weights; a checkpoint of another shape is not resumed.
+    type Shape: Serialize + DeserializeOwned + Clone + PartialEq;
+    /// A fresh model of `shape`.
+    fn build(shape: Self::Shape, rng: &mut ChaCha8Rng) -> Result<Self, ProposerError>;
+    /// Its shape.
+    fn shape(&self) -> &Self::Shape;
+    /// Points its scene clouds have.
+    fn points(&self) -> usize;
+    /// Its parameters.
+    fn store(&self) -> &Params;
+    /// Its parameters, mutably.
+    fn store_mut(&mut self) -> &mut Params;
+    /// Data-dependent initialisation from the first batch of a fresh run (ActNorm's).
+    fn initialise(&mut self, _batch: &Batch) -> Result<(), ProposerError> {
+        Ok(())
+    }
+    /// The loss of a batch, a scalar to differentiate.
+    fn loss(&self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Tensor, ProposerError>;
+    /// Each example's log-likelihood under the model.
+    fn log_likelihood(&self, batch: &Batch) -> Result<Vec<f32>, ProposerError>;
+}
+
+/// The weights file of model `M` in the models directory `dir`.
+#[must_use]
+pub fn weights_file<M: Trainable>(dir: &Path) -> PathBuf {
+    dir.join(format!("{}.safetensors", M::NAME))
+}
+
+/// The optimiser file of model `M` in the models directory `dir`.
+#[must_use]
+pub fn optimizer_file<M: Trainable>(dir: &Path) -> PathBuf {
+    dir.join(format!("{}.adam.safetensors", M::NAME))
+}
 
 /// The training hyper-parameters.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct TrainParams {
     /// Adam's learning rate at step 0.
     pub lr: f32,
@@ -71,6 +106,12 @@ impl TrainParams {
             held_out_share: 0.1,
             seed: 0,
         }
+    }
+
+    /// GraspGlow's training in the reference: as GraspIPDF's, batch 64.
+    #[must_use]
+    pub fn glow() -> Self {
+        Self { batch: 64, ..Self::ipdf() }
     }
 
     /// The learning rate at `step`.
@@ -114,47 +155,46 @@ pub trait TrainObserver {
 impl TrainObserver for () {}
 
 /// What a run did and how well the model does.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct TrainReport {
+    /// The model's name.
+    pub model: String,
     /// The step training reached.
     pub steps: usize,
     /// The step it resumed from (0 for a fresh run).
     pub resumed_from: usize,
     /// Parameters in the model.
     pub parameters: usize,
-    /// Grasps trained on and held out.
+    /// Grasps trained on.
     pub train_grasps: usize,
     /// Grasps held out.
     pub held_out_grasps: usize,
     /// The mean loss over the run's last steps (up to 50).
     pub final_loss: Option<f32>,
-    /// Mean `log p(R | X)` of the held-out grasps' rotations on the grid (None if none held out).
+    /// Mean log-likelihood of the held-out grasps (None if none are held out).
     pub held_out_log_likelihood: Option<f32>,
     /// The same over (up to 256 of) the training grasps.
     pub train_log_likelihood: f32,
-    /// What a uniform density scores: `−ln π²`.
-    pub uniform_log_likelihood: f32,
     /// Seconds per training step (median over the run).
     pub seconds_per_step: Option<f64>,
 }
 
-/// Trains GraspIPDF of shape `model` on `set` into the models directory `out`, resuming a
-/// checkpoint there. A checkpoint of another shape, scene or format is refused, not
-/// overwritten.
-pub fn train_ipdf(
+/// Trains model `M` of `shape` on `set` into the models directory `out`, resuming a
+/// checkpoint there. A checkpoint of another shape or format is refused, not overwritten.
+pub fn train<M: Trainable>(
     set: &TrainingSet,
-    model: &IpdfParams,
-    scene: &SceneParams,
+    shape: &M::Shape,
     train: &TrainParams,
     out: &Path,
     observer: &dyn TrainObserver,
 ) -> Result<TrainReport, ProposerError> {
     train.check()?;
-    let mut ipdf = GraspIpdf::new(model.clone(), &mut ChaCha8Rng::seed_from_u64(train.seed))?;
+    let mut model = M::build(shape.clone(), &mut ChaCha8Rng::seed_from_u64(train.seed))?;
+    check_points(set, model.points())?;
     let (b1, b2, eps) = train.adam;
-    let mut adam = Adam::new(ipdf.store().len(), b1, b2, eps);
-    let meta = metadata(model, scene)?;
-    let start = resume(&mut ipdf, &mut adam, &meta, out)?;
+    let mut adam = Adam::new(model.store().len(), b1, b2, eps);
+    let meta = metadata::<M>(shape)?;
+    let start = resume(&mut model, &mut adam, &meta, out)?;
     observer.started(start, train.steps);
 
     let mut losses = Vec::new();
@@ -166,12 +206,14 @@ pub fn train_ipdf(
         let examples: Vec<&Example> =
             (0..train.batch).map(|_| &set.train[rng.random_range(0..set.train.len())]).collect();
         let yaws: Vec<f32> = (0..train.batch).map(|_| random_yaw(rng)).collect();
-        let batch = set.batch(&examples, &yaws)?;
-        let features = ipdf.features(&batch.groupings, &batch.xyz)?;
-        let loss = ipdf.loss(&features, &batch.rotations, rng)?;
+        let batch = set.batch(&examples, &yaws);
+        if step == 0 {
+            model.initialise(&batch)?;
+        }
+        let loss = model.loss(&batch, rng)?;
         let grads = loss.backward()?;
         let lr = train.lr_at(step);
-        ipdf.store_mut().adam_step(&mut adam, &grads, lr, train.weight_decay)?;
+        model.store_mut().adam_step(&mut adam, &grads, lr, train.weight_decay)?;
         let loss = loss.to_scalar::<f32>()?;
         step += 1;
         times.push(began.elapsed().as_secs_f64());
@@ -179,7 +221,7 @@ pub fn train_ipdf(
         observer.step(step, loss, lr);
         let stop = observer.should_stop();
         if step % train.checkpoint_every == 0 || step == train.steps || stop {
-            save(&ipdf, &adam, &meta, step, out)?;
+            save(&model, &adam, &meta, step, out)?;
             observer.checkpoint(step);
         }
         if stop {
@@ -191,104 +233,113 @@ pub fn train_ipdf(
     let sample: Vec<&Example> = set.train.iter().step_by((set.train.len() / 256).max(1)).collect();
     times.sort_by(f64::total_cmp);
     Ok(TrainReport {
+        model: M::NAME.to_owned(),
         steps: step,
         resumed_from: start,
-        parameters: ipdf.store().len(),
+        parameters: model.store().len(),
         train_grasps: set.train.len(),
         held_out_grasps: set.held_out.len(),
         final_loss: (!tail.is_empty()).then(|| tail.iter().sum::<f32>() / tail.len() as f32),
         held_out_log_likelihood: if set.held_out.is_empty() {
             None
         } else {
-            Some(log_likelihood(&ipdf, set, &set.held_out.iter().collect::<Vec<_>>(), train.batch)?)
+            Some(mean(&log_likelihoods(&model, set, &set.held_out.iter().collect::<Vec<_>>(), train.batch)?))
         },
-        train_log_likelihood: log_likelihood(&ipdf, set, &sample, train.batch)?,
-        uniform_log_likelihood: -(SO3_VOLUME.ln() as f32),
+        train_log_likelihood: mean(&log_likelihoods(&model, set, &sample, train.batch)?),
         seconds_per_step: times.get(times.len() / 2).copied(),
     })
 }
 
-/// Mean `log p(R | X)` of `examples` on the model's grid, scenes as stored (no yaw).
-pub fn log_likelihood(
-    ipdf: &GraspIpdf,
+/// Each example's log-likelihood under `model`, scenes as stored (no yaw), in chunks of
+/// `batch`.
+pub fn log_likelihoods<M: Trainable>(
+    model: &M,
     set: &TrainingSet,
     examples: &[&Example],
     batch: usize,
-) -> Result<f32, ProposerError> {
-    let mut sum = 0.0f64;
+) -> Result<Vec<f32>, ProposerError> {
+    let mut out = Vec::with_capacity(examples.len());
     for chunk in examples.chunks(batch.max(1)) {
-        let batch = set.batch(chunk, &vec![0.0; chunk.len()])?;
-        let features = ipdf.features(&batch.groupings, &batch.xyz)?;
-        sum += ipdf.log_density(&features, &batch.rotations)?.iter().map(|&l| f64::from(l)).sum::<f64>();
+        out.extend(model.log_likelihood(&set.batch(chunk, &vec![0.0; chunk.len()]))?);
     }
-    Ok((sum / examples.len().max(1) as f64) as f32)
+    Ok(out)
 }
 
-/// Loads the GraspIPDF weights file at `path` into a model of the shape it records.
-pub fn load_ipdf(path: &Path) -> Result<GraspIpdf, ProposerError> {
+fn mean(values: &[f32]) -> f32 {
+    (values.iter().map(|&v| f64::from(v)).sum::<f64>() / values.len().max(1) as f64) as f32
+}
+
+fn check_points(set: &TrainingSet, points: usize) -> Result<(), ProposerError> {
+    match set.scenes.iter().find(|s| s.points.len() != points) {
+        Some(s) => Err(ProposerError::InvalidParams {
+            what: "scene points",
+            problem: format!("the model takes {points} points, scene {} has {}", s.object_id, s.points.len()),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Loads the weights file at `path` into a model of the shape it records.
+pub fn load<M: Trainable>(path: &Path) -> Result<M, ProposerError> {
     let bytes = std::fs::read(path).map_err(|e| ProposerError::from(e).with_path(path))?;
-    let read = || -> Result<GraspIpdf, ProposerError> {
+    let read = || -> Result<M, ProposerError> {
         let reader = Reader::new(&bytes)?;
-        check_format(&reader.metadata)?;
-        let model: IpdfParams = serde_json::from_str(reader.metadata.get("model").map_or("", String::as_str))
+        check_format::<M>(&reader.metadata)?;
+        let shape: M::Shape = serde_json::from_str(reader.metadata.get("model").map_or("", String::as_str))
             .map_err(|e| bad_meta("model", e.to_string()))?;
-        let mut ipdf = GraspIpdf::new(model, &mut ChaCha8Rng::seed_from_u64(0))?;
-        ipdf.store_mut().load_safetensors(&bytes)?;
-        Ok(ipdf)
+        let mut model = M::build(shape, &mut ChaCha8Rng::seed_from_u64(0))?;
+        model.store_mut().load_safetensors(&bytes)?;
+        Ok(model)
     };
     read().map_err(|e| e.with_path(path))
 }
 
 /// The metadata every checkpoint of this model carries: the format and the shape, as JSON.
-fn metadata(model: &IpdfParams, scene: &SceneParams) -> Result<HashMap<String, String>, ProposerError> {
-    let bad = |e: serde_json::Error| bad_meta("model", e.to_string());
+fn metadata<M: Trainable>(shape: &M::Shape) -> Result<HashMap<String, String>, ProposerError> {
     Ok(HashMap::from([
-        ("format".to_owned(), WEIGHTS_FORMAT.to_owned()),
-        ("model".to_owned(), serde_json::to_string(model).map_err(bad)?),
-        ("scene".to_owned(), serde_json::to_string(scene).map_err(bad)?),
+        ("format".to_owned(), M::FORMAT.to_owned()),
+        ("model".to_owned(), serde_json::to_string(shape).map_err(|e| bad_meta("model", e.to_string()))?),
     ]))
 }
 
-fn check_format(meta: &HashMap<String, String>) -> Result<(), ProposerError> {
+fn check_format<M: Trainable>(meta: &HashMap<String, String>) -> Result<(), ProposerError> {
     match meta.get("format") {
-        Some(f) if f == WEIGHTS_FORMAT => Ok(()),
+        Some(f) if f == M::FORMAT => Ok(()),
         found => Err(ProposerError::OtherWeights {
             found: found.cloned().unwrap_or_default(),
-            expected: WEIGHTS_FORMAT,
+            expected: M::FORMAT,
         }),
     }
 }
 
-/// The step of the checkpoint in `out` (0 if there is none), loaded into `ipdf` and `adam`.
-fn resume(
-    ipdf: &mut GraspIpdf,
+/// The step of the checkpoint in `out` (0 if there is none), loaded into `model` and `adam`.
+fn resume<M: Trainable>(
+    model: &mut M,
     adam: &mut Adam,
     meta: &HashMap<String, String>,
     out: &Path,
 ) -> Result<usize, ProposerError> {
-    let (weights, optimizer) = (out.join(WEIGHTS_FILE), out.join(OPTIMIZER_FILE));
+    let (weights, optimizer) = (weights_file::<M>(out), optimizer_file::<M>(out));
     if !weights.exists() {
         return Ok(0);
     }
     let bytes = std::fs::read(&weights).map_err(|e| ProposerError::from(e).with_path(&weights))?;
     let found = Reader::new(&bytes).map_err(|e| ProposerError::from(e).with_path(&weights))?.metadata;
-    check_format(&found).map_err(|e| e.with_path(&weights))?;
-    for key in ["model", "scene"] {
-        if found.get(key) != meta.get(key) {
-            return Err(ProposerError::InvalidParams {
-                what: "resume",
-                problem: format!(
-                    "{} holds a model of another {key} ({}); train into another directory",
-                    weights.display(),
-                    found.get(key).map_or("none", String::as_str)
-                ),
-            });
-        }
+    check_format::<M>(&found).map_err(|e| e.with_path(&weights))?;
+    if found.get("model") != meta.get("model") {
+        return Err(ProposerError::InvalidParams {
+            what: "resume",
+            problem: format!(
+                "{} holds another model ({}); train into another directory",
+                weights.display(),
+                found.get("model").map_or("none", String::as_str)
+            ),
+        });
     }
     let step: usize = parse_step(&found).map_err(|e| e.with_path(&weights))?;
     let adam_bytes = std::fs::read(&optimizer).map_err(|e| ProposerError::from(e).with_path(&optimizer))?;
     let adam_meta = adam
-        .load_safetensors(ipdf.store().layout(), &adam_bytes)
+        .load_safetensors(model.store().layout(), &adam_bytes)
         .map_err(|e| ProposerError::from(e).with_path(&optimizer))?;
     let adam_step = parse_step(&adam_meta).map_err(|e| e.with_path(&optimizer))?;
     if adam_step != step {
@@ -300,7 +351,7 @@ fn resume(
             ),
         });
     }
-    ipdf.store_mut().load_safetensors(&bytes).map_err(|e| e.with_path(&weights))?;
+    model.store_mut().load_safetensors(&bytes).map_err(|e| e.with_path(&weights))?;
     Ok(step)
 }
 
@@ -315,8 +366,8 @@ fn bad_meta(key: &str, reason: String) -> ProposerError {
 }
 
 /// Writes the optimiser, then the weights (which mark the checkpoint), each atomically.
-fn save(
-    ipdf: &GraspIpdf,
+fn save<M: Trainable>(
+    model: &M,
     adam: &Adam,
     meta: &HashMap<String, String>,
     step: usize,
@@ -324,12 +375,11 @@ fn save(
 ) -> Result<(), ProposerError> {
     let mut meta = meta.clone();
     meta.insert("step".into(), step.to_string());
-    let write = |name: &str, bytes: Vec<u8>| {
-        let path = out.join(name);
+    let write = |path: PathBuf, bytes: Vec<u8>| {
         write_atomically(&path, &bytes).map_err(|e| ProposerError::from(e).with_path(&path))
     };
-    write(OPTIMIZER_FILE, adam.to_safetensors(ipdf.store().layout(), meta.clone())?)?;
-    write(WEIGHTS_FILE, ipdf.store().to_safetensors(meta)?)
+    write(optimizer_file::<M>(out), adam.to_safetensors(model.store().layout(), meta.clone())?)?;
+    write(weights_file::<M>(out), model.store().to_safetensors(meta)?)
 }
 
 /// The batch generator of `step`: a function of the seed and the step only.

@@ -1,5 +1,5 @@
-//! GraspIPDF trained from a dataset directory as `unidex synth` writes one: the held-out
-//! split, checkpoints, resume, and refusals of what is not this model's checkpoint.
+//! The proposal models trained from a dataset directory as `unidex synth` writes one: the
+//! held-out split, checkpoints, resume, and refusals of what is not a model's checkpoint.
 
 use std::path::Path;
 
@@ -7,10 +7,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unidex_common::objects::bundled_set;
-use unidex_proposer::ipdf::IpdfParams;
+use unidex_proposer::glow::{GlowParams, GraspGlow};
+use unidex_proposer::ipdf::{GraspIpdf, IpdfParams};
 use unidex_proposer::synth::dataset::{DatasetManifest, FORMAT, GraspRecord, ManifestObject, ObjectGrasps};
-use unidex_proposer::training::run::{WEIGHTS_FILE, load_ipdf};
-use unidex_proposer::training::{SceneParams, TrainParams, TrainingSet, train_ipdf};
+use unidex_proposer::training::run::weights_file;
+use unidex_proposer::training::{SceneParams, TrainParams, Trainable, TrainingSet, load, train};
 
 /// A dataset of `n` grasps of one bundled box, rotations scattered about one, two in three
 /// valid, written by the dataset writer.
@@ -26,7 +27,12 @@ fn dataset(dir: &Path, n: usize) {
             GraspRecord {
                 translation: [0.3, 0.1, 0.15],
                 rotation: [r.w, r.i, r.j, r.k],
-                joints: vec![0.1; 22],
+                // The joints move together (one closing amount) plus a little noise: structure a
+                // flow can learn beyond ActNorm's per-number start.
+                joints: {
+                    let close: f32 = rng.random_range(-0.2..0.2);
+                    (0..22).map(|j| 0.04 * j as f32 + close + rng.random_range(-0.005..0.005)).collect()
+                },
                 object_pose: [0.3, 0.1, 0.06, 1.0, 0.0, 0.0, 0.0],
                 valid: i % 3 != 0,
                 held: true,
@@ -76,10 +82,11 @@ fn a_run_holds_out_grasps_checkpoints_and_resumes_to_the_same_weights() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     dataset(&data, 48);
-    let model = IpdfParams::smoke();
     let scene = SceneParams { table_share: 0.25, ..SceneParams::default() };
+    let model = IpdfParams { scene: scene.clone(), ..IpdfParams::smoke() };
     let set =
-        TrainingSet::load(std::slice::from_ref(&data), &bundled_set(), &scene, &model.encoder, 0.25).unwrap();
+        TrainingSet::load(std::slice::from_ref(&data), &bundled_set(), &scene, model.encoder.points, 0.25)
+            .unwrap();
     assert_eq!(set.train.len() + set.held_out.len(), 32, "only the valid grasps");
     assert!(!set.held_out.is_empty() && set.held_out.len() < 16, "{} held out", set.held_out.len());
     let scene_points = &set.scenes[0].points;
@@ -87,31 +94,65 @@ fn a_run_holds_out_grasps_checkpoints_and_resumes_to_the_same_weights() {
     assert!(scene_points.iter().all(|p| p.z >= -1e-4), "the scene stands on the table");
 
     let whole = tmp.path().join("whole");
-    let report = train_ipdf(&set, &model, &scene, &params(6), &whole, &()).unwrap();
+    let report = train::<GraspIpdf>(&set, &model, &params(6), &whole, &()).unwrap();
     assert_eq!((report.steps, report.resumed_from), (6, 0));
     assert!(report.held_out_log_likelihood.unwrap().is_finite() && report.final_loss.unwrap() > 0.0);
 
     let parts = tmp.path().join("parts");
-    assert_eq!(train_ipdf(&set, &model, &scene, &params(3), &parts, &()).unwrap().steps, 3);
-    let resumed = train_ipdf(&set, &model, &scene, &params(6), &parts, &()).unwrap();
+    assert_eq!(train::<GraspIpdf>(&set, &model, &params(3), &parts, &()).unwrap().steps, 3);
+    let resumed = train::<GraspIpdf>(&set, &model, &params(6), &parts, &()).unwrap();
     assert_eq!((resumed.steps, resumed.resumed_from), (6, 3));
-    let (a, b) =
-        (load_ipdf(&whole.join(WEIGHTS_FILE)).unwrap(), load_ipdf(&parts.join(WEIGHTS_FILE)).unwrap());
+    let a: GraspIpdf = load(&weights_file::<GraspIpdf>(&whole)).unwrap();
+    let b: GraspIpdf = load(&weights_file::<GraspIpdf>(&parts)).unwrap();
     assert_eq!(a.store().values(), b.store().values(), "a resumed run trains on the same batches");
 
     // Another shape in the same directory is refused, and the checkpoint is left as it was.
-    let before = std::fs::read(whole.join(WEIGHTS_FILE)).unwrap();
+    let before = std::fs::read(weights_file::<GraspIpdf>(&whole)).unwrap();
     let other = IpdfParams { head: vec![32], ..model.clone() };
-    let err = train_ipdf(&set, &other, &scene, &params(9), &whole, &()).unwrap_err().to_string();
+    let err = train::<GraspIpdf>(&set, &other, &params(9), &whole, &()).unwrap_err().to_string();
     assert!(err.contains("another model"), "{err}");
-    assert_eq!(std::fs::read(whole.join(WEIGHTS_FILE)).unwrap(), before);
+    assert_eq!(std::fs::read(weights_file::<GraspIpdf>(&whole)).unwrap(), before);
 
     // A file that is not GraspIPDF weights is named and refused.
     let foreign = tmp.path().join("foreign");
     std::fs::create_dir_all(&foreign).unwrap();
-    std::fs::copy(data.join("box-000-s0.06.safetensors"), foreign.join(WEIGHTS_FILE)).unwrap();
-    let err = load_ipdf(&foreign.join(WEIGHTS_FILE)).unwrap_err().to_string();
-    assert!(err.contains(WEIGHTS_FILE) && err.contains("format"), "{err}");
+    let file = weights_file::<GraspIpdf>(&foreign);
+    std::fs::copy(data.join("box-000-s0.06.safetensors"), &file).unwrap();
+    let err = load::<GraspIpdf>(&file).unwrap_err().to_string();
+    assert!(err.contains("ipdf.safetensors") && err.contains("format"), "{err}");
+    // GraspGlow weights are not GraspIPDF's either.
+    let glow = train::<GraspGlow>(&glow_set(&data), &GlowParams::smoke(), &params(3), &foreign, &()).unwrap();
+    assert!(glow.held_out_log_likelihood.unwrap().is_finite());
+    std::fs::copy(weights_file::<GraspGlow>(&foreign), &file).unwrap();
+    let err = load::<GraspIpdf>(&file).unwrap_err().to_string();
+    assert!(err.contains("unidex-glow/1"), "{err}");
+}
+
+fn glow_set(data: &Path) -> TrainingSet {
+    let shape = GlowParams::smoke();
+    TrainingSet::load(&[data.to_path_buf()], &bundled_set(), &shape.scene, shape.points, 0.25).unwrap()
+}
+
+/// GraspGlow through the shared loop: ActNorm starts from the first batch, and the held-out
+/// grasps' likelihood rises as it trains on their neighbours.
+#[test]
+fn glow_trains_through_the_loop_and_its_held_out_likelihood_rises() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    dataset(&data, 300);
+    let set = glow_set(&data);
+    let shape = GlowParams::smoke();
+    let run = |steps: usize, dir: &str| {
+        let params = TrainParams { batch: 32, ..params(steps) };
+        train::<GraspGlow>(&set, &shape, &params, &tmp.path().join(dir), &())
+            .unwrap()
+            .held_out_log_likelihood
+            .unwrap()
+    };
+    let (early, later) = (run(1, "a"), run(80, "b"));
+    assert!(later > early + 5.0, "held-out log-likelihood {early} after one step, {later} after 80");
+    let glow: GraspGlow = load(&weights_file::<GraspGlow>(&tmp.path().join("b"))).unwrap();
+    assert_eq!(glow.shape(), &shape);
 }
 
 #[test]
@@ -126,8 +167,8 @@ fn a_dataset_naming_an_unknown_object_is_refused_by_name() {
     let err = TrainingSet::load(
         &[tmp.path().to_path_buf()],
         &bundled_set(),
-        &SceneParams::default(),
-        &model.encoder,
+        &model.scene,
+        model.encoder.points,
         0.1,
     )
     .unwrap_err()

@@ -9,7 +9,7 @@ use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use unidex_common::msg::{Keys, Metrics, RolloutChunk};
+use unidex_common::msg::{GoalQuery, GoalReply, Keys, Metrics, RolloutChunk};
 use zenoh::Wait;
 
 /// A child process killed when dropped, so a failing test leaves nothing running.
@@ -431,4 +431,78 @@ fn a_deployment_over_tls_admits_its_roles_and_nobody_else() {
         stranger.insert_json5(key, &value).unwrap();
     }
     assert!(zenoh::open(stranger).wait().is_err(), "a client without a certificate got in");
+}
+
+/// Runs a `unidex` command that must succeed.
+fn run_ok(args: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_unidex")).args(args).output().expect("the unidex binary runs");
+    assert!(out.status.success(), "unidex {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// A real `unidex proposer serve` process answers goal queries over zenoh — several at once —
+/// and answers a malformed one with an error reply, serving on.
+#[test]
+fn the_proposer_serves_goals_and_answers_a_bad_query_with_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, models) = (dir.path().join("data"), dir.path().join("models"));
+    let (data, models) = (data.to_str().unwrap(), models.to_str().unwrap());
+    let synth = ["synth", "--category", "box", "--instances", "1", "--scale", "0.06", "--per-object", "4"];
+    run_ok(&[&synth[..], &["--out", data, "--log", "warn"]].concat());
+    let train = ["proposer", "train", "--data", data, "--out", models, "--model", "all", "--preset", "smoke"];
+    run_ok(&[&train[..], &["--max-steps", "2", "--log", "warn"]].concat());
+
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let serve = ["proposer", "serve", "--run", "goals", "--models", models, "--listen", &endpoint];
+    let _proposer = spawn(&[&serve[..], &["--workers", "2"]].concat(), Read::Nothing);
+    let client = connect(&endpoint);
+    let key = Keys::new("goals").unwrap().goals();
+    let ask = |payload: Vec<u8>| {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let replies =
+                client.get(&key).payload(payload.clone()).timeout(Duration::from_secs(30)).wait().unwrap();
+            if let Ok(reply) = replies.recv() {
+                return reply;
+            }
+            // No reply: the proposer has not declared its queryable yet.
+            assert!(Instant::now() < deadline, "the proposer never answered");
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    };
+
+    // A 6 cm box standing on the table, as a client would send its cloud.
+    let points: Vec<[f32; 3]> = (0..600)
+        .map(|i| {
+            let (u, v) = ((i % 25) as f32 / 24.0 - 0.5, (i / 25 % 24) as f32 / 23.0);
+            [0.03 * u, 0.03 * (if i % 2 == 0 { 1.0 } else { -1.0 }), 0.06 * v]
+        })
+        .collect();
+    let query = GoalQuery { points, k: 16 };
+    let reply = ask(query.encode().unwrap());
+    let grasps =
+        GoalReply::decode(&reply.result().expect("grasps, not an error").payload().to_bytes()).unwrap();
+    assert_eq!((grasps.rotation.len(), grasps.joints[0].len()), (16, 22));
+    for (q, t) in grasps.rotation.iter().zip(&grasps.translation) {
+        assert!((q.iter().map(|x| x * x).sum::<f32>() - 1.0).abs() < 1e-4, "{q:?}");
+        assert!(t.iter().all(|x| x.is_finite()));
+    }
+    assert!(grasps.log_prob.iter().all(|l| l.is_finite()));
+
+    let refused = ask(b"not a query".to_vec());
+    let why = refused.result().expect_err("an error reply");
+    let why = String::from_utf8_lossy(&why.payload().to_bytes()).into_owned();
+    assert!(why.contains("not a unidex message"), "{why}");
+
+    // Several clients at once are all answered, the service unharmed by the bad query.
+    let pending: Vec<_> = (0..4)
+        .map(|k| {
+            let q = GoalQuery { points: query.points.clone(), k: 4 + k };
+            client.get(&key).payload(q.encode().unwrap()).timeout(Duration::from_secs(30)).wait().unwrap()
+        })
+        .collect();
+    for (k, replies) in pending.into_iter().enumerate() {
+        let reply = replies.recv().expect("a reply to each query");
+        let grasps = GoalReply::decode(&reply.result().expect("grasps").payload().to_bytes()).unwrap();
+        assert_eq!(grasps.log_prob.len(), 4 + k);
+    }
 }

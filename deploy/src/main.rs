@@ -247,6 +247,7 @@ impl Command {
                 | Self::Router { .. }
                 | Self::Record { .. }
                 | Self::Metrics { .. }
+                | Self::Proposer(cmd::proposer::ProposerCommand::Serve(_))
         )
     }
 }

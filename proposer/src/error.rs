@@ -44,6 +44,12 @@ pub enum ProposerError {
         /// What was found.
         problem: String,
     },
+    /// A goal query that cannot be answered: what was wrong with it.
+    #[error("goal query: {0}")]
+    Query(String),
+    /// The zenoh session refused a declaration.
+    #[error("zenoh: {0}")]
+    Transport(String),
     /// Reading or writing a file failed.
     #[error("{0}")]
     Io(#[from] std::io::Error),

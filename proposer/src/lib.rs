@@ -11,16 +11,20 @@
 //! - [`glow`]: GraspGlow, the flow over the translation and joints given the rotation.
 //! - [`training`]: the training sets made from synthesis datasets, and the training loop
 //!   with its checkpoints.
+//! - [`propose`]: [`Proposer`](propose::Proposer), whole grasps for an object's surface from
+//!   the two models.
+//! - [`serve`]: the goal queryable on `unidex/<run>/goals`.
 //! - [`ProposerError`]: what can go wrong, for every part of the crate.
 //!
-//! ContactNet, test-time adaptation, the baselines and the zenoh queryable that serves goals
-//! are not built yet.
+//! ContactNet, test-time adaptation and the baselines are not built yet.
 #![deny(missing_docs)]
 
 mod error;
 pub mod glow;
 pub mod ipdf;
 pub mod net;
+pub mod propose;
+pub mod serve;
 pub mod so3;
 pub mod synth;
 pub mod training;

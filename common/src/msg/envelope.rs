@@ -135,9 +135,27 @@ impl Envelope {
     /// Opens `bytes` as a message of `schema`: refuses anything that is not safetensors, of
     /// another schema, or of another schema version.
     pub fn open<'a>(bytes: &'a [u8], schema: &'static str) -> Result<Opened<'a>, MsgError> {
+        Self::open_with(bytes, schema, false)
+    }
+
+    /// As [`Self::open`], except that a file naming neither a schema nor a version is read as
+    /// `schema` at this version: for queries from clients that write plain safetensors.
+    pub fn open_unlabelled<'a>(bytes: &'a [u8], schema: &'static str) -> Result<Opened<'a>, MsgError> {
+        Self::open_with(bytes, schema, true)
+    }
+
+    fn open_with<'a>(
+        bytes: &'a [u8],
+        schema: &'static str,
+        unlabelled: bool,
+    ) -> Result<Opened<'a>, MsgError> {
         let (_, header) = SafeTensors::read_metadata(bytes)
             .map_err(|e| MsgError::Undecodable(format!("safetensors: {e}")))?;
-        let meta = header.metadata().clone().unwrap_or_default();
+        let mut meta = header.metadata().clone().unwrap_or_default();
+        if unlabelled && !meta.contains_key("schema") && !meta.contains_key("schema_version") {
+            meta.insert("schema".to_owned(), schema.to_owned());
+            meta.insert("schema_version".to_owned(), SCHEMA_VERSION.to_string());
+        }
         let found = meta.get("schema").cloned().unwrap_or_default();
         if found != schema {
             return Err(MsgError::Foreign { expected: schema, found });

@@ -9,7 +9,7 @@ use super::MsgError;
 /// | `weights` | [`WeightsMsg`](super::WeightsMsg), after every update | learner |
 /// | `rollouts/<actor>` | [`RolloutChunk`](super::RolloutChunk)s | each actor |
 /// | `metrics` | [`Metrics`](super::Metrics) JSON | learner |
-/// | `goals` | grasp goals for an object cloud (queryable; the proposer service, not built yet) | proposer |
+/// | `goals` | [`GoalQuery`](super::GoalQuery) → [`GoalReply`](super::GoalReply) (a queryable) | proposer |
 /// | `actors/<actor>` | liveliness token while an actor is up | each actor |
 /// | `learner` | liveliness token while the learner is up | learner |
 #[derive(Clone, Debug, PartialEq, Eq)]

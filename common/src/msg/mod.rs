@@ -7,6 +7,7 @@
 //! | `weights.rs` | [`WeightsMsg`]: a policy version's weights |
 //! | `rollout.rs` | [`RolloutChunk`]: T steps × N environments from one actor |
 //! | `metrics.rs` | [`Metrics`]: the learner's live figures, as JSON |
+//! | `goals.rs` | [`GoalQuery`] and [`GoalReply`]: the proposer's queryable, an object cloud in, grasps out |
 //!
 //! Binary messages are safetensors files (readable with Python's `safetensors` and numpy);
 //! their metadata carries `schema` (e.g. `unidex.rollout`) and `schema_version`. Metrics are
@@ -15,6 +16,7 @@
 
 mod envelope;
 mod error;
+mod goals;
 mod keys;
 mod metrics;
 mod rollout;
@@ -22,6 +24,7 @@ mod weights;
 
 pub use envelope::{Array, Dtype, Envelope, Opened};
 pub use error::MsgError;
+pub use goals::{GoalQuery, GoalReply, MAX_QUERY_GRASPS, MAX_QUERY_POINTS};
 pub use keys::Keys;
 pub use metrics::{Losses, Metrics};
 pub use rollout::RolloutChunk;

@@ -13,15 +13,19 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
+use unidex_common::msg::Keys;
 use unidex_common::objects::{Manifest, bundled_set};
 use unidex_proposer::glow::{GlowParams, GraspGlow};
 use unidex_proposer::ipdf::{GraspIpdf, IpdfParams};
+use unidex_proposer::propose::Proposer;
+use unidex_proposer::serve::ServeStats;
 use unidex_proposer::so3::SO3_VOLUME;
 use unidex_proposer::training;
 use unidex_proposer::training::run::weights_file;
 use unidex_proposer::training::{
     Scene, SceneParams, TrainObserver, TrainParams, TrainReport, Trainable, TrainingSet, load,
 };
+use zenoh::Wait;
 
 /// `unidex proposer ...`.
 #[derive(Subcommand, Clone, Debug)]
@@ -30,6 +34,10 @@ pub enum ProposerCommand {
     /// holding out a share of the grasps. Checkpoints go to `--out`; a rerun into the same
     /// directory resumes; Ctrl-C checkpoints and stops.
     Train(TrainArgs),
+    /// Serve goals over zenoh: a queryable on `unidex/<run>/goals` that answers an object's
+    /// surface cloud (safetensors `points`, N × 3, table frame; metadata `k`) with K grasps
+    /// (`translation`, `rotation` w x y z, `joints`, `log_prob`), until SIGINT/SIGTERM.
+    Serve(ServeArgs),
     /// Draw K grasps for one object of a dataset (in the dataset's settled pose): rotations
     /// from GraspIPDF and, where the models directory has GraspGlow, the translation (table
     /// frame) and joints for each, with their log-probabilities.
@@ -85,6 +93,22 @@ pub struct TrainArgs {
     json: bool,
 }
 
+/// `unidex proposer serve`.
+#[derive(Args, Clone, Debug)]
+pub struct ServeArgs {
+    /// The run's id: the queryable is `unidex/<run>/goals`.
+    #[arg(long)]
+    run: String,
+    /// The models directory (`ipdf.safetensors` and `glow.safetensors`).
+    #[arg(long)]
+    models: PathBuf,
+    /// Queries answered at once.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    #[command(flatten)]
+    net: super::roles::NetArgs,
+}
+
 /// `unidex proposer sample`.
 #[derive(Args, Clone, Debug)]
 pub struct SampleArgs {
@@ -116,7 +140,25 @@ pub fn run(command: &ProposerCommand) -> anyhow::Result<()> {
     match command {
         ProposerCommand::Train(args) => train(args),
         ProposerCommand::Sample(args) => sample(args),
+        ProposerCommand::Serve(args) => serve(args),
     }
+}
+
+fn serve(args: &ServeArgs) -> anyhow::Result<()> {
+    let keys = Keys::new(&args.run)?;
+    let proposer = Proposer::load(&args.models)?;
+    keep_large_tensors_on_the_heap();
+    let stop = super::roles::stop_on_signal()?;
+    let session = args.net.open()?;
+    let stats = ServeStats::default();
+    unidex_proposer::serve::serve(&session, &keys, &proposer, args.workers, &stop, &stats)?;
+    tracing::info!(
+        answered = stats.answered.load(Ordering::Relaxed),
+        refused = stats.refused.load(Ordering::Relaxed),
+        "proposer stopped"
+    );
+    session.close().wait().map_err(|e| anyhow::anyhow!(e))?;
+    Ok(())
 }
 
 fn object_set(name: &str) -> anyhow::Result<Manifest> {
@@ -128,6 +170,7 @@ fn object_set(name: &str) -> anyhow::Result<Manifest> {
 
 fn train(args: &TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.model != Model::Contact, "--model contact: ContactNet is not built yet");
+    keep_large_tensors_on_the_heap();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let objects = object_set(&args.objects)?;
     let stop = super::roles::stop_on_signal()?;
@@ -162,6 +205,20 @@ fn train(args: &TrainArgs) -> anyhow::Result<()> {
         print_report(&value);
     }
     Ok(())
+}
+
+/// A training step allocates and frees tensors of megabytes by the hundred. Past its mmap
+/// threshold glibc maps each afresh and returns it to the kernel, and the page faults took a
+/// third of a step (BENCHMARKS.md); these settings keep tensors up to 32 MB (glibc's most) on
+/// the heap and the heap from being trimmed between steps.
+fn keep_large_tensors_on_the_heap() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator parameters; glibc takes its own lock for it.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_TOP_PAD, 256 << 20);
+    }
 }
 
 /// Trains one model with the arguments' overrides of its `defaults`.

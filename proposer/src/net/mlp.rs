@@ -23,12 +23,10 @@ impl Linear {
         fan_out: usize,
         rng: &mut impl Rng,
     ) -> Result<Self, ProposerError> {
-        let bound = 1.0 / (fan_in as f32).sqrt();
-        let mut draw = |n: usize| (0..n).map(|_| rng.random_range(-bound..bound)).collect::<Vec<f32>>();
-        let weight =
-            params.register(format!("{prefix}.weight"), vec![fan_out, fan_in], draw(fan_out * fan_in))?;
-        let bias = Some(params.register(format!("{prefix}.bias"), vec![fan_out], draw(fan_out))?);
-        Ok(Self { weight, bias })
+        let mut layer = Self::without_bias(params, prefix, fan_in, fan_out, rng)?;
+        layer.bias =
+            Some(params.register(format!("{prefix}.bias"), vec![fan_out], uniform(fan_in, fan_out, rng))?);
+        Ok(layer)
     }
 
     /// Like [`Self::new`] with no bias: `y = x Wᵀ` (one half of a layer whose input is the
@@ -40,8 +38,7 @@ impl Linear {
         fan_out: usize,
         rng: &mut impl Rng,
     ) -> Result<Self, ProposerError> {
-        let bound = 1.0 / (fan_in as f32).sqrt();
-        let values = (0..fan_out * fan_in).map(|_| rng.random_range(-bound..bound)).collect();
+        let values = uniform(fan_in, fan_out * fan_in, rng);
         let weight = params.register(format!("{prefix}.weight"), vec![fan_out, fan_in], values)?;
         Ok(Self { weight, bias: None })
     }
@@ -54,6 +51,12 @@ impl Linear {
             None => y,
         })
     }
+}
+
+/// `n` values uniform in ±1/√fan_in, torch's `nn.Linear` initialisation.
+fn uniform(fan_in: usize, n: usize, rng: &mut impl Rng) -> Vec<f32> {
+    let bound = 1.0 / (fan_in as f32).sqrt();
+    (0..n).map(|_| rng.random_range(-bound..bound)).collect()
 }
 
 /// Linear layers with ReLU after each (after the last too when `relu_last`), on 2-D inputs.

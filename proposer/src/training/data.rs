@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Point3, Rotation3, Vector3};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use unidex_common::objects::{Manifest, SamplingParams};
+use unidex_common::objects::{Manifest, SamplingParams, bounding_sphere, farthest_point_sampling};
 
 use crate::ProposerError;
 use crate::synth::dataset::{DatasetManifest, ObjectGrasps};
@@ -41,6 +41,42 @@ impl SceneParams {
     #[must_use]
     pub fn table_points(&self, points: usize) -> usize {
         ((self.table_share * points as f32).round() as usize).min(points.saturating_sub(1))
+    }
+}
+
+impl Scene {
+    /// The scene of an object whose surface, in the table frame, is `surface`: its bounding
+    /// sphere's centre (at z = 0) becomes the origin, the surface is thinned by farthest point
+    /// sampling (or repeated) to its share of `points`, and a disc of table points reaching
+    /// `table_reach` sphere radii fills the rest. Training sets and served queries are made
+    /// alike by this one function.
+    pub fn from_surface(
+        object_id: &str,
+        surface: &[Point3<f32>],
+        points: usize,
+        params: &SceneParams,
+    ) -> Result<Self, ProposerError> {
+        if surface.is_empty() {
+            return Err(ProposerError::EmptyCloud);
+        }
+        if !(0.0..1.0).contains(&params.table_share) {
+            return Err(ProposerError::InvalidParams {
+                what: "scene.table_share",
+                problem: format!("{} must be in [0, 1): the object needs points", params.table_share),
+            });
+        }
+        let sphere = bounding_sphere(surface);
+        let centre = Vector3::new(sphere.center.x, sphere.center.y, 0.0);
+        let table_points = params.table_points(points);
+        let object_points = points - table_points;
+        let kept: Vec<usize> = if surface.len() >= object_points {
+            farthest_point_sampling(surface, object_points)
+        } else {
+            (0..object_points).map(|i| i % surface.len()).collect()
+        };
+        let mut cloud: Vec<Point3<f32>> = kept.iter().map(|&i| surface[i] - centre).collect();
+        cloud.extend(table_disc(table_points, params.table_reach * sphere.radius));
+        Ok(Self { object_id: object_id.to_owned(), points: cloud, centre })
     }
 }
 
@@ -106,12 +142,6 @@ impl TrainingSet {
         points: usize,
         held_out_share: f32,
     ) -> Result<Self, ProposerError> {
-        if !(0.0..1.0).contains(&scene.table_share) {
-            return Err(ProposerError::InvalidParams {
-                what: "scene.table_share",
-                problem: format!("{} must be in [0, 1): the object needs points", scene.table_share),
-            });
-        }
         let mut set =
             Self { scenes: Vec::new(), train: Vec::new(), held_out: Vec::new(), joint_names: Vec::new() };
         for dir in dirs {
@@ -168,11 +198,11 @@ impl TrainingSet {
                 ),
             });
         }
-        let centre = Vector3::new(pose.translation.x, pose.translation.y, 0.0);
-        let mut cloud: Vec<Point3<f32>> = cloud.points.iter().map(|p| pose * p - centre).collect();
-        cloud.extend(table_disc(table_points, params.table_reach * entry.scale));
+        let surface: Vec<Point3<f32>> = cloud.points.iter().map(|p| pose * p).collect();
+        let made = Scene::from_surface(&grasps.object_id, &surface, points, params)?;
+        let centre = made.centre;
         let scene = self.scenes.len();
-        self.scenes.push(Scene { object_id: grasps.object_id.clone(), points: cloud, centre });
+        self.scenes.push(made);
         for (i, g) in valid {
             let root = g.root::<f32>();
             let example = Example {

@@ -33,6 +33,12 @@ pub struct Proposer {
 }
 
 impl Proposer {
+    /// The two models together.
+    #[must_use]
+    pub fn new(ipdf: GraspIpdf, glow: GraspGlow) -> Self {
+        Self { ipdf, glow }
+    }
+
     /// Loads `ipdf.safetensors` and `glow.safetensors` from the models directory `dir`.
     pub fn load(dir: &Path) -> Result<Self, ProposerError> {
         Ok(Self {

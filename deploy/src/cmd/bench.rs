@@ -12,6 +12,9 @@ use serde_json::json;
 use unidex_common::hand::{HandModel, HandSdf, Kinematics, TensorHand, tensor_hand::root_tensors};
 use unidex_common::policy::{PolicyDims, PpoConfig};
 use unidex_learner::{Ppo, PpoBatch};
+use unidex_proposer::glow::{GlowParams, GraspGlow};
+use unidex_proposer::ipdf::{GraspIpdf, IpdfParams};
+use unidex_proposer::propose::Proposer;
 
 /// `unidex bench ...`
 #[derive(Subcommand)]
@@ -47,6 +50,22 @@ pub enum BenchCommand {
         #[command(flatten)]
         common: BenchArgs,
     },
+    /// Goal proposals as the queryable makes them: K whole grasps (GraspIPDF rotations, then
+    /// GraspGlow) for one object cloud; latency per query, p50 and p95 over the samples.
+    Proposer {
+        /// Grasps per query.
+        #[arg(long, default_value_t = 64)]
+        goals: usize,
+        /// Points in the query's cloud.
+        #[arg(long, default_value_t = 2048)]
+        points: usize,
+        /// Model sizes: paper, cpu or smoke (the weights are a fresh initialisation: latency
+        /// does not depend on them).
+        #[arg(long, default_value = "paper")]
+        preset: String,
+        #[command(flatten)]
+        common: BenchArgs,
+    },
 }
 
 /// Settings every benchmark shares.
@@ -70,7 +89,8 @@ pub struct BenchArgs {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     let (BenchCommand::Fk { common, .. }
     | BenchCommand::Sdf { common, .. }
-    | BenchCommand::PpoUpdate { common, .. }) = &cmd;
+    | BenchCommand::PpoUpdate { common, .. }
+    | BenchCommand::Proposer { common, .. }) = &cmd;
     let threads = common.threads.unwrap_or(0);
     let pool = match cmd {
         // The learner's own pool: its workers flush denormals, as in training.
@@ -85,6 +105,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Sdf { batch, points, common } => bench_sdf(*batch, *points, common),
         BenchCommand::PpoUpdate { minibatch, pointnet, common } => {
             bench_ppo_update(*minibatch, *pointnet, common)
+        }
+        BenchCommand::Proposer { goals, points, preset, common } => {
+            bench_proposer(*goals, *points, preset, common)
         }
     })?;
     println!("{out}");
@@ -272,4 +295,50 @@ fn ms_per_update(cfg: PpoConfig, samples: usize, args: &BenchArgs) -> anyhow::Re
         .collect::<anyhow::Result<Vec<f64>>>()?;
     ms.sort_by(f64::total_cmp);
     Ok(ms[ms.len() / 2])
+}
+
+fn bench_proposer(
+    goals: usize,
+    points: usize,
+    preset: &str,
+    args: &BenchArgs,
+) -> anyhow::Result<serde_json::Value> {
+    let rng = &mut ChaCha8Rng::seed_from_u64(0);
+    let proposer = Proposer::new(
+        GraspIpdf::new(IpdfParams::preset(preset)?, rng)?,
+        GraspGlow::new(GlowParams::preset(preset)?, rng)?,
+    );
+    // A 6 cm box on the table, `points` random points over its faces.
+    let cloud: Vec<Point3<f32>> = (0..points)
+        .map(|i| {
+            let mut p =
+                [rng.random_range(-0.03..0.03), rng.random_range(-0.03..0.03), rng.random_range(0.0..0.06)];
+            p[i % 3] = if i % 3 == 2 {
+                0.06 * f32::from(u8::from(i % 2 == 0))
+            } else {
+                0.03f32.copysign(rng.random_range(-1.0..1.0))
+            };
+            Point3::from(p)
+        })
+        .collect();
+    proposer.propose(&cloud, goals, rng)?; // warm-up
+    let mut seconds: Vec<f64> = (0..args.samples.max(1))
+        .map(|_| {
+            let start = Instant::now();
+            proposer.propose(&cloud, goals, rng).map(|_| start.elapsed().as_secs_f64())
+        })
+        .collect::<Result<_, _>>()?;
+    seconds.sort_by(f64::total_cmp);
+    let quantile = |q: f64| seconds[((seconds.len() - 1) as f64 * q).round() as usize];
+    Ok(serde_json::json!({
+        "bench": "proposer",
+        "preset": preset,
+        "goals": goals,
+        "points": points,
+        "samples": seconds.len(),
+        "threads": rayon::current_num_threads(),
+        "tta": false,
+        "latency_ms_p50": quantile(0.5) * 1e3,
+        "latency_ms_p95": quantile(0.95) * 1e3,
+    }))
 }

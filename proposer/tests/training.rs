@@ -96,6 +96,9 @@ fn a_run_holds_out_grasps_checkpoints_and_resumes_to_the_same_weights() {
     let whole = tmp.path().join("whole");
     let report = train::<GraspIpdf>(&set, &model, &params(6), &whole, &()).unwrap();
     assert_eq!((report.steps, report.resumed_from), (6, 0));
+    let curve: Vec<usize> = report.held_out_curve.iter().map(|&(step, _)| step).collect();
+    assert_eq!(curve, [3, 6], "the held-out figure at each checkpoint");
+    assert_eq!(report.held_out_curve[1].1, report.held_out_log_likelihood.unwrap());
     assert!(report.held_out_log_likelihood.unwrap().is_finite() && report.final_loss.unwrap() > 0.0);
 
     let parts = tmp.path().join("parts");

@@ -308,8 +308,8 @@ impl TrainObserver for Progress {
         tracing::debug!(step, loss, lr, "step");
     }
 
-    fn checkpoint(&self, step: usize) {
-        tracing::info!(step, "checkpoint written");
+    fn checkpoint(&self, step: usize, held_out: Option<f32>) {
+        tracing::info!(step, held_out_log_likelihood = ?held_out, "checkpoint written");
     }
 
     fn should_stop(&self) -> bool {

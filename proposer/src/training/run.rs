@@ -144,8 +144,9 @@ pub trait TrainObserver {
     fn started(&self, _step: usize, _steps: usize) {}
     /// Step `step` (1-based) is done with this loss.
     fn step(&self, _step: usize, _loss: f32, _lr: f32) {}
-    /// A checkpoint of step `step` was written.
-    fn checkpoint(&self, _step: usize) {}
+    /// A checkpoint of step `step` was written; the held-out log-likelihood then, if any
+    /// grasps are held out.
+    fn checkpoint(&self, _step: usize, _held_out: Option<f32>) {}
     /// Whether to stop now (after a checkpoint), e.g. on Ctrl-C.
     fn should_stop(&self) -> bool {
         false
@@ -177,6 +178,9 @@ pub struct TrainReport {
     pub train_log_likelihood: f32,
     /// Seconds per training step (median over the run).
     pub seconds_per_step: Option<f64>,
+    /// The held-out log-likelihood at each checkpoint of this run, `(step, value)`: where a
+    /// model stops generalising shows here (the checkpoint kept is the last).
+    pub held_out_curve: Vec<(usize, f32)>,
 }
 
 /// Trains model `M` of `shape` on `set` into the models directory `out`, resuming a
@@ -199,6 +203,7 @@ pub fn train<M: Trainable>(
 
     let mut losses = Vec::new();
     let mut times = Vec::new();
+    let mut curve = Vec::new();
     let mut step = start;
     while step < train.steps {
         let began = Instant::now();
@@ -222,7 +227,11 @@ pub fn train<M: Trainable>(
         let stop = observer.should_stop();
         if step % train.checkpoint_every == 0 || step == train.steps || stop {
             save(&model, &adam, &meta, step, out)?;
-            observer.checkpoint(step);
+            let held_out = held_out_log_likelihood(&model, set, train.batch)?;
+            if let Some(value) = held_out {
+                curve.push((step, value));
+            }
+            observer.checkpoint(step, held_out);
         }
         if stop {
             break;
@@ -240,14 +249,26 @@ pub fn train<M: Trainable>(
         train_grasps: set.train.len(),
         held_out_grasps: set.held_out.len(),
         final_loss: (!tail.is_empty()).then(|| tail.iter().sum::<f32>() / tail.len() as f32),
-        held_out_log_likelihood: if set.held_out.is_empty() {
-            None
-        } else {
-            Some(mean(&log_likelihoods(&model, set, &set.held_out.iter().collect::<Vec<_>>(), train.batch)?))
+        held_out_log_likelihood: match curve.last() {
+            Some(&(at, value)) if at == step => Some(value),
+            _ => held_out_log_likelihood(&model, set, train.batch)?,
         },
         train_log_likelihood: mean(&log_likelihoods(&model, set, &sample, train.batch)?),
         seconds_per_step: times.get(times.len() / 2).copied(),
+        held_out_curve: curve,
     })
+}
+
+/// The mean log-likelihood of the held-out grasps, `None` if none are held out.
+fn held_out_log_likelihood<M: Trainable>(
+    model: &M,
+    set: &TrainingSet,
+    batch: usize,
+) -> Result<Option<f32>, ProposerError> {
+    if set.held_out.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(mean(&log_likelihoods(model, set, &set.held_out.iter().collect::<Vec<_>>(), batch)?)))
 }
 
 /// Each example's log-likelihood under `model`, scenes as stored (no yaw), in chunks of

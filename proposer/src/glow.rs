@@ -11,8 +11,8 @@
 //! - Base: a standard normal. Sampling runs the flow backwards from `candidates` normal draws
 //!   per rotation and keeps the most probable.
 //!
-//! The reference's conditioner has batch norm and dropout 0.5; this one has neither (a plain
-//! residual MLP), so training and evaluation compute the same function.
+//! The reference's conditioner has batch norm and dropout 0.5; this one has the dropout (while
+//! training only) and no batch norm.
 
 use candle_core::{DType, Device, Tensor, Var};
 use nalgebra::{DMatrix, Point3, Rotation3, Vector3};
@@ -43,6 +43,8 @@ pub struct GlowParams {
     pub hidden: usize,
     /// The conditioner's residual blocks (reference: 2).
     pub blocks: usize,
+    /// Dropout inside each residual block while training (reference: 0.5).
+    pub dropout: f32,
     /// Samples drawn per rotation, the most probable kept (reference: 8).
     pub candidates: usize,
     /// The hand's joints (22 for the ShadowHand).
@@ -61,6 +63,7 @@ impl GlowParams {
             steps: 21,
             hidden: 64,
             blocks: 2,
+            dropout: 0.5,
             candidates: 8,
             joints: 22,
             scene: SceneParams::default(),
@@ -77,7 +80,15 @@ impl GlowParams {
     /// A small model for tests.
     #[must_use]
     pub fn smoke() -> Self {
-        Self { context: vec![32, 64], points: 128, steps: 4, hidden: 32, blocks: 1, ..Self::paper() }
+        Self {
+            context: vec![32, 64],
+            points: 128,
+            steps: 4,
+            hidden: 32,
+            blocks: 1,
+            dropout: 0.0,
+            ..Self::paper()
+        }
     }
 
     /// The preset called `name`: `paper`, `cpu` or `smoke`.
@@ -109,6 +120,9 @@ impl GlowParams {
         if self.steps == 0 || self.hidden == 0 || self.candidates == 0 {
             return bad("glow.steps", "steps, hidden and candidates must be at least 1");
         }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad("glow.dropout", "must be in [0, 1)");
+        }
         Ok(())
     }
 }
@@ -138,12 +152,34 @@ struct Conditioner {
 }
 
 impl Conditioner {
-    fn forward(&self, x: &Tensor) -> Result<Tensor, ProposerError> {
+    /// Each block is `h + B(dropout(relu(A(relu(h)))))`, dropout only while training.
+    fn forward(&self, x: &Tensor, dropout: &mut Option<Dropout<'_>>) -> Result<Tensor, ProposerError> {
         let mut h = self.input.forward(x)?;
         for (a, b) in &self.blocks {
-            h = (&h + b.forward(&a.forward(&h.relu()?)?.relu()?)?)?;
+            let mut inner = a.forward(&h.relu()?)?.relu()?;
+            if let Some(d) = dropout.as_mut() {
+                inner = d.apply(&inner)?;
+            }
+            h = (&h + b.forward(&inner)?)?;
         }
         self.output.forward(&h.relu()?)
+    }
+}
+
+/// Dropout while training: each unit zeroed with probability `rate`, the rest scaled by
+/// `1 / (1 − rate)`; the masks come from the step's generator, so a run is reproducible.
+struct Dropout<'r> {
+    rate: f32,
+    rng: &'r mut ChaCha8Rng,
+}
+
+impl Dropout<'_> {
+    fn apply(&mut self, x: &Tensor) -> Result<Tensor, ProposerError> {
+        let keep = 1.0 - self.rate;
+        let mask: Vec<f32> = (0..x.elem_count())
+            .map(|_| if self.rng.random::<f32>() < keep { 1.0 / keep } else { 0.0 })
+            .collect();
+        Ok(x.mul(&Tensor::from_vec(mask, x.shape(), &Device::Cpu)?)?)
     }
 }
 
@@ -306,8 +342,9 @@ impl GraspGlow {
         step: &FlowStep,
         kept: &Tensor,
         condition: &Tensor,
+        dropout: &mut Option<Dropout<'_>>,
     ) -> Result<(Tensor, Tensor), ProposerError> {
-        let h = step.conditioner.forward(&Tensor::cat(&[kept, condition], 1)?)?;
+        let h = step.conditioner.forward(&Tensor::cat(&[kept, condition], 1)?, dropout)?;
         let changed = h.dim(1)? / 2;
         // log σ(raw + 2) = −softplus(−raw − 2), computed without overflow: the scale starts
         // near 0.88 and stays in (0, 1), as in Glow.
@@ -318,7 +355,12 @@ impl GraspGlow {
     }
 
     /// Data to the base: `z` and `log|det ∂z/∂x|` per example.
-    fn forward(&self, x: &Tensor, condition: &Tensor) -> Result<(Tensor, Tensor), ProposerError> {
+    fn forward(
+        &self,
+        x: &Tensor,
+        condition: &Tensor,
+        dropout: &mut Option<Dropout<'_>>,
+    ) -> Result<(Tensor, Tensor), ProposerError> {
         let rows = x.dim(0)?;
         let mut h = x.clone();
         let mut log_det = Tensor::zeros(rows, DType::F32, &Device::Cpu)?;
@@ -327,7 +369,7 @@ impl GraspGlow {
             h = h.matmul(&self.weight(step)?.t()?)?;
             let per_step = (step.log_scale.sum_all()? + step.log_diag.sum_all()?)?;
             let (kept, changed) = self.split(step, &h)?;
-            let (log_scale, shift) = self.coupling(step, &kept, condition)?;
+            let (log_scale, shift) = self.coupling(step, &kept, condition, dropout)?;
             let changed = (changed + shift)?.mul(&log_scale.exp()?)?;
             h = Self::join(step, &kept, &changed)?;
             log_det = log_det.broadcast_add(&per_step)?.add(&log_scale.sum(1)?)?;
@@ -340,7 +382,7 @@ impl GraspGlow {
         let mut h = z.clone();
         for step in self.steps.iter().rev() {
             let (kept, changed) = self.split(step, &h)?;
-            let (log_scale, shift) = self.coupling(step, &kept, condition)?;
+            let (log_scale, shift) = self.coupling(step, &kept, condition, &mut None)?;
             let changed = changed.mul(&log_scale.neg()?.exp()?)?.sub(&shift)?;
             h = Self::join(step, &kept, &changed)?;
             h = h.matmul(&inverse(&self.weight(step)?)?.t()?)?;
@@ -350,8 +392,13 @@ impl GraspGlow {
     }
 
     /// `log p(x | condition)` per example: the base's density of `z` plus the log-det.
-    fn log_prob(&self, x: &Tensor, condition: &Tensor) -> Result<Tensor, ProposerError> {
-        let (z, log_det) = self.forward(x, condition)?;
+    fn log_prob(
+        &self,
+        x: &Tensor,
+        condition: &Tensor,
+        dropout: &mut Option<Dropout<'_>>,
+    ) -> Result<Tensor, ProposerError> {
+        let (z, log_det) = self.forward(x, condition, dropout)?;
         let d = self.params.dims() as f64;
         let base = (z.sqr()?.sum(1)? * -0.5)?.affine(1.0, -0.5 * d * std::f64::consts::TAU.ln())?;
         Ok((base + log_det)?)
@@ -379,7 +426,7 @@ impl GraspGlow {
         let z: Vec<f32> = (0..repeated.len() * d).map(|_| normal(rng) as f32).collect();
         let z = Tensor::from_vec(z, (repeated.len(), d), &Device::Cpu)?;
         let x = self.inverse(&z, &condition)?;
-        let log_p: Vec<f32> = self.log_prob(&x, &condition)?.to_vec1()?;
+        let log_p: Vec<f32> = self.log_prob(&x, &condition, &mut None)?.to_vec1()?;
         let x: Vec<Vec<f32>> = x.to_vec2()?;
         rotations
             .iter()
@@ -448,20 +495,21 @@ impl Trainable for GraspGlow {
             h = h.broadcast_add(step.bias.as_tensor())?.broadcast_mul(&step.log_scale.exp()?)?;
             h = h.matmul(&self.weight(step)?.t()?)?;
             let (kept, changed) = self.split(step, &h)?;
-            let (log_scale, shift) = self.coupling(step, &kept, &condition)?;
+            let (log_scale, shift) = self.coupling(step, &kept, &condition, &mut None)?;
             h = Self::join(step, &kept, &(changed + shift)?.mul(&log_scale.exp()?)?)?;
         }
         Ok(())
     }
 
-    fn loss(&self, batch: &Batch, _rng: &mut ChaCha8Rng) -> Result<Tensor, ProposerError> {
+    fn loss(&self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Tensor, ProposerError> {
         let condition = self.condition(&batch.clouds, &batch.rotations)?;
-        Ok(self.log_prob(&self.inputs(batch)?, &condition)?.mean_all()?.neg()?)
+        let mut dropout = (self.params.dropout > 0.0).then_some(Dropout { rate: self.params.dropout, rng });
+        Ok(self.log_prob(&self.inputs(batch)?, &condition, &mut dropout)?.mean_all()?.neg()?)
     }
 
     fn log_likelihood(&self, batch: &Batch) -> Result<Vec<f32>, ProposerError> {
         let condition = self.condition(&batch.clouds, &batch.rotations)?;
-        Ok(self.log_prob(&self.inputs(batch)?, &condition)?.to_vec1()?)
+        Ok(self.log_prob(&self.inputs(batch)?, &condition, &mut None)?.to_vec1()?)
     }
 }
 
@@ -536,7 +584,7 @@ mod tests {
         }
         let condition = glow.condition(&b.clouds, &b.rotations).unwrap();
         let x = glow.inputs(&b).unwrap();
-        let (z, log_det) = glow.forward(&x, &condition).unwrap();
+        let (z, log_det) = glow.forward(&x, &condition, &mut None).unwrap();
         let back = glow.inverse(&z, &condition).unwrap();
         let err = (back - &x)
             .unwrap()
@@ -560,7 +608,7 @@ mod tests {
             bump[j] = eps;
             let bump = Tensor::from_vec(bump, (1, d), &Device::Cpu).unwrap();
             let plus: Vec<f32> = glow
-                .forward(&(&row + &bump).unwrap(), &cond)
+                .forward(&(&row + &bump).unwrap(), &cond, &mut None)
                 .unwrap()
                 .0
                 .flatten_all()
@@ -568,7 +616,7 @@ mod tests {
                 .to_vec1()
                 .unwrap();
             let minus: Vec<f32> = glow
-                .forward(&(&row - &bump).unwrap(), &cond)
+                .forward(&(&row - &bump).unwrap(), &cond, &mut None)
                 .unwrap()
                 .0
                 .flatten_all()
@@ -582,6 +630,31 @@ mod tests {
         let want = jac.determinant().abs().ln();
         let got = f64::from(log_det.to_vec1::<f32>().unwrap()[0]);
         assert!((want - got).abs() < 0.05 * want.abs().max(1.0), "log-det {got}, finite differences {want}");
+    }
+
+    /// Dropout is drawn from the step's generator while training and absent when evaluating.
+    #[test]
+    fn dropout_acts_in_training_only_and_is_reproducible() {
+        let rng = &mut ChaCha8Rng::seed_from_u64(3);
+        let params = GlowParams { dropout: 0.5, ..GlowParams::smoke() };
+        let mut glow = GraspGlow::new(params.clone(), rng).unwrap();
+        let b = batch(16, rng, params.points);
+        glow.initialise(&b).unwrap();
+        // Move the couplings off their zero start so the conditioner matters.
+        let mut adam = Adam::new(glow.store.len(), 0.9, 0.999, 1e-8);
+        for _ in 0..3 {
+            let grads = glow.loss(&b, rng).unwrap().backward().unwrap();
+            glow.store.adam_step(&mut adam, &grads, 1e-2, 0.0).unwrap();
+        }
+        let loss = |seed: u64| {
+            glow.loss(&b, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap().to_scalar::<f32>().unwrap()
+        };
+        assert_eq!(loss(1), loss(1));
+        assert_ne!(loss(1), loss(2));
+        let a = glow.log_likelihood(&b).unwrap();
+        assert_eq!(a, glow.log_likelihood(&b).unwrap());
+        let mean = -a.iter().sum::<f32>() / a.len() as f32;
+        assert!((loss(1) - mean).abs() > 1e-4, "training sees dropout, evaluation does not");
     }
 
     /// Trained on grasps that follow one rule in the rotation's frame, the flow's samples

@@ -377,14 +377,13 @@ fn plot_draws_the_learning_curve_and_names_a_bad_line() {
     assert!(!png.exists(), "nothing written for a refused file");
 }
 
-/// `env rollout --policy replay-goal` executes a dataset's valid grasps; it refuses a selection
-/// the dataset has no valid grasp of, and `--goals` without the policy.
 /// A small synthesis dataset (one box at 0.06, four grasps), made afresh once per test run
 /// for the tests that read one; it stays in the target directory.
 fn box_dataset() -> &'static str {
     static DATASET: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     DATASET.get_or_init(|| {
-        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("cli-box-dataset");
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("cli-box-dataset-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let out = dir.to_str().unwrap();
         let synth =
@@ -395,6 +394,8 @@ fn box_dataset() -> &'static str {
     })
 }
 
+/// `env rollout --policy replay-goal` executes a dataset's valid grasps; it refuses a selection
+/// the dataset has no valid grasp of, and `--goals` without the policy.
 #[test]
 fn replay_goal_executes_a_datasets_valid_grasps() {
     let goals = box_dataset();

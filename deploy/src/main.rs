@@ -99,7 +99,8 @@ enum Command {
     /// Grasp dataset synthesis (§A): settle each object, optimise grasps, validate them in the
     /// simulator, write one .safetensors file per object and a manifest.json (resumable).
     Synth(cmd::synth::SynthArgs),
-    /// The goal proposal models (§B.1): train GraspIPDF on synthesis datasets, sample it.
+    /// The goal proposal models (§B.1): train GraspIPDF and GraspGlow on synthesis datasets,
+    /// sample whole grasps, serve them over zenoh.
     #[command(subcommand)]
     Proposer(cmd::proposer::ProposerCommand),
     /// Record everything a run publishes — rollout chunks, each weights version, metrics —

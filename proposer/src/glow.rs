@@ -27,6 +27,9 @@ use crate::ProposerError;
 use crate::net::{Linear, Params, PointNet};
 use crate::training::{Batch, SceneParams, Trainable};
 
+/// Scene clouds turned and encoded at once when sampling: bounds a query's memory.
+const CONTEXT_CHUNK: usize = 8;
+
 /// The smallest spread ActNorm's start divides by (m or rad).
 const ACTNORM_MIN_STD: f32 = 1e-3;
 
@@ -414,17 +417,31 @@ impl GraspGlow {
     ) -> Result<Vec<GlowDraw>, ProposerError> {
         let c = self.params.candidates;
         let d = self.params.dims();
-        let repeated: Vec<Rotation3<f32>> =
-            rotations.iter().flat_map(|r| std::iter::repeat_n(*r, c)).collect();
-        let clouds = vec![cloud.to_vec(); rotations.len()];
-        let condition = self.condition(&clouds, rotations)?;
-        let f = condition.dim(1)?;
-        let condition = condition
-            .unsqueeze(1)?
-            .broadcast_as((rotations.len(), c, f))?
-            .reshape((rotations.len() * c, f))?;
-        let z: Vec<f32> = (0..repeated.len() * d).map(|_| normal(rng) as f32).collect();
-        let z = Tensor::from_vec(z, (repeated.len(), d), &Device::Cpu)?;
+        if rotations.is_empty() {
+            return Ok(Vec::new());
+        }
+        // One context per distinct rotation (GraspIPDF draws grid cells with replacement),
+        // CONTEXT_CHUNK clouds at a time, so a query's memory stays bounded whatever its K.
+        let mut distinct: Vec<Rotation3<f32>> = Vec::new();
+        let index: Vec<u32> = rotations
+            .iter()
+            .map(|r| {
+                let i = distinct.iter().position(|d| d == r).unwrap_or_else(|| {
+                    distinct.push(*r);
+                    distinct.len() - 1
+                });
+                i as u32
+            })
+            .collect();
+        let contexts = distinct
+            .chunks(CONTEXT_CHUNK)
+            .map(|chunk| self.condition(&vec![cloud.to_vec(); chunk.len()], chunk))
+            .collect::<Result<Vec<_>, _>>()?;
+        let rows: Vec<u32> = index.iter().flat_map(|&i| std::iter::repeat_n(i, c)).collect();
+        let condition = Tensor::cat(&contexts, 0)?
+            .index_select(&Tensor::from_vec(rows, rotations.len() * c, &Device::Cpu)?, 0)?;
+        let z: Vec<f32> = (0..rotations.len() * c * d).map(|_| normal(rng) as f32).collect();
+        let z = Tensor::from_vec(z, (rotations.len() * c, d), &Device::Cpu)?;
         let x = self.inverse(&z, &condition)?;
         let log_p: Vec<f32> = self.log_prob(&x, &condition, &mut None)?.to_vec1()?;
         let x: Vec<Vec<f32>> = x.to_vec2()?;

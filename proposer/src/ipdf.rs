@@ -108,7 +108,7 @@ impl IpdfParams {
             return bad("ipdf.train_rotations", "needs the true rotation and at least one other");
         }
         if self.grid_level > 4 {
-            return bad("ipdf.grid_level", "at most 4 (2.4 million rotations)");
+            return bad("ipdf.grid_level", "at most 4 (294 912 rotations)");
         }
         Ok(())
     }
@@ -150,12 +150,6 @@ impl GraspIpdf {
         let grid = equivolumetric_grid(params.grid_level);
         let grid_queries = encode(&grid, params.fourier_components)?;
         Ok(Self { params, store, encoder, feature_in, query_in, head, grid, grid_queries })
-    }
-
-    /// The grid it samples from and evaluates on.
-    #[must_use]
-    pub fn grid(&self) -> &[Rotation3<f32>] {
-        &self.grid
     }
 
     /// One feature per scene cloud, `[B, feature]`.

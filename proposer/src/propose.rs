@@ -54,6 +54,9 @@ impl Proposer {
         k: usize,
         rng: &mut impl Rng,
     ) -> Result<Vec<Proposal>, ProposerError> {
+        if k == 0 {
+            return Ok(Vec::new());
+        }
         let ipdf_shape = self.ipdf.shape();
         let scene = Scene::from_surface("query", surface, ipdf_shape.encoder.points, &ipdf_shape.scene)?;
         let features = self.ipdf.features(std::slice::from_ref(&scene.points))?;

@@ -1,9 +1,10 @@
 //! The goal queryable of the design card's proposer service: on `unidex/<run>/goals`
 //! ([`Keys::goals`]) a [`GoalQuery`] (an object's surface cloud, K) is answered with a
-//! [`GoalReply`] of K grasps from the [`Proposer`]. A query that does not decode gets an
-//! error reply naming why and is counted; the service keeps serving. Queries are answered by
+//! [`GoalReply`] of K grasps from the [`Proposer`]. A query that does not decode, or that the
+//! models fail on, gets an error reply naming why and is counted; the service keeps serving. Queries are answered by
 //! `workers` threads at once.
 
+use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
@@ -43,8 +44,13 @@ pub fn serve(
         for _ in 0..workers.max(1) {
             scope.spawn(|| {
                 while !stop.load(Ordering::Relaxed) {
-                    if let Ok(Some(query)) = queryable.recv_timeout(Duration::from_millis(100)) {
-                        answer(&query, &key, proposer, stats);
+                    match queryable.recv_timeout(Duration::from_millis(100)) {
+                        Ok(Some(query)) => answer(&query, &key, proposer, stats),
+                        Ok(None) => {}
+                        Err(e) => {
+                            tracing::warn!(error = %e, "the goal queryable closed");
+                            break;
+                        }
                     }
                 }
             });
@@ -55,7 +61,17 @@ pub fn serve(
 
 fn answer(query: &Query, key: &str, proposer: &Proposer, stats: &ServeStats) {
     let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-    match propose(&bytes, proposer) {
+    // Proposing reads the models and writes nothing, so a panic on one query's input leaves
+    // them as they were: it is answered as an error and the worker serves on.
+    let outcome =
+        std::panic::catch_unwind(AssertUnwindSafe(|| propose(&bytes, proposer))).unwrap_or_else(|panic| {
+            let why = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_owned()));
+            Err(ProposerError::Query(format!("the proposer failed on it: {}", why.unwrap_or_default())))
+        });
+    match outcome {
         Ok(reply) => {
             stats.answered.fetch_add(1, Ordering::Relaxed);
             if let Err(e) = query.reply(key, reply).wait() {

@@ -10,7 +10,7 @@ use unidex_common::objects::bundled_set;
 use unidex_proposer::glow::{GlowParams, GraspGlow};
 use unidex_proposer::ipdf::{GraspIpdf, IpdfParams};
 use unidex_proposer::synth::dataset::{DatasetManifest, FORMAT, GraspRecord, ManifestObject, ObjectGrasps};
-use unidex_proposer::training::run::weights_file;
+use unidex_proposer::training::run::{optimizer_file, weights_file};
 use unidex_proposer::training::{SceneParams, TrainParams, Trainable, TrainingSet, load, train};
 
 /// A dataset of `n` grasps of one bundled box, rotations scattered about one, two in three
@@ -108,6 +108,14 @@ fn a_run_holds_out_grasps_checkpoints_and_resumes_to_the_same_weights() {
     let a: GraspIpdf = load(&weights_file::<GraspIpdf>(&whole)).unwrap();
     let b: GraspIpdf = load(&weights_file::<GraspIpdf>(&parts)).unwrap();
     assert_eq!(a.store().values(), b.store().values(), "a resumed run trains on the same batches");
+
+    // A run stopped between the optimiser's write and the weights' leaves the optimiser a
+    // checkpoint ahead: the weights are resumed, with fresh moments.
+    let torn = tmp.path().join("torn");
+    train::<GraspIpdf>(&set, &model, &params(3), &torn, &()).unwrap();
+    std::fs::copy(optimizer_file::<GraspIpdf>(&whole), optimizer_file::<GraspIpdf>(&torn)).unwrap();
+    let resumed = train::<GraspIpdf>(&set, &model, &params(6), &torn, &()).unwrap();
+    assert_eq!((resumed.steps, resumed.resumed_from), (6, 3));
 
     // Another shape in the same directory is refused, and the checkpoint is left as it was.
     let before = std::fs::read(weights_file::<GraspIpdf>(&whole)).unwrap();

@@ -12,7 +12,10 @@ const REPLY: &str = "unidex.goals";
 /// that a query cannot make the proposer allocate without bound.
 pub const MAX_QUERY_POINTS: usize = 1 << 20;
 /// See [`MAX_QUERY_POINTS`].
-pub const MAX_QUERY_GRASPS: usize = 4096;
+pub const MAX_QUERY_GRASPS: usize = 1024;
+/// The farthest a query's point may lie from the table frame's origin (m): a tabletop scene,
+/// not coordinates whose squares overflow.
+pub const MAX_QUERY_EXTENT: f32 = 100.0;
 
 /// A request for grasps: tensor `points` (N × 3 f32, the object's surface in the table frame:
 /// z up, table at z = 0) and metadata `k`. `schema`/`schema_version` may be left out; a query
@@ -61,6 +64,12 @@ impl GoalQuery {
             });
         }
         let flat = m.f32s("points", &[n, 3])?;
+        if let Some(i) = flat.iter().position(|v| v.abs() > MAX_QUERY_EXTENT) {
+            return Err(MsgError::Field {
+                schema: QUERY,
+                field: format!("points: point {} lies beyond {MAX_QUERY_EXTENT} m", i / 3),
+            });
+        }
         Ok(Self { points: flat.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(), k })
     }
 }
@@ -160,6 +169,8 @@ mod tests {
         assert!(err.contains("points") && err.contains("[N, 3]"), "{err}");
         let err = GoalQuery::decode(&plain(&[0.0, 0.0, 0.1], vec![1, 3], "0")).unwrap_err().to_string();
         assert!(err.contains("k = 0"), "{err}");
+        let err = GoalQuery::decode(&plain(&[1e20, 0.0, 0.1], vec![1, 3], "4")).unwrap_err().to_string();
+        assert!(err.contains("beyond"), "{err}");
         let err = GoalQuery::decode(&plain(&[f32::NAN, 0.0, 0.1], vec![1, 3], "4")).unwrap_err().to_string();
         assert!(err.contains("points"), "{err}");
         let foreign = Envelope::new("unidex.weights").field("k", 4).encode().unwrap();

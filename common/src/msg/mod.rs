@@ -24,7 +24,7 @@ mod weights;
 
 pub use envelope::{Array, Dtype, Envelope, Opened};
 pub use error::MsgError;
-pub use goals::{GoalQuery, GoalReply, MAX_QUERY_GRASPS, MAX_QUERY_POINTS};
+pub use goals::{GoalQuery, GoalReply, MAX_QUERY_EXTENT, MAX_QUERY_GRASPS, MAX_QUERY_POINTS};
 pub use keys::Keys;
 pub use metrics::{Losses, Metrics};
 pub use rollout::RolloutChunk;

@@ -122,8 +122,8 @@ pub struct SampleArgs {
     #[arg(long)]
     object: String,
     /// Grasps to draw.
-    #[arg(long, default_value_t = 64)]
-    k: usize,
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u16).range(1..))]
+    k: u16,
     /// Seeds the draw.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -332,12 +332,13 @@ fn sample(args: &SampleArgs) -> anyhow::Result<()> {
     let scene = scene_of(shape.encoder.points, &shape.scene)?;
     let rng = &mut ChaCha8Rng::seed_from_u64(args.seed);
     let features = ipdf.features(std::slice::from_ref(&scene.points))?;
-    let draws = ipdf.sample(&features, args.k, rng)?.remove(0);
+    let draws = ipdf.sample(&features, usize::from(args.k), rng)?.remove(0);
     let rotations: Vec<_> = draws.iter().map(|d| d.rotation).collect();
+    // GraspGlow's translations are in its own scene's frame, centred as it was trained.
     let rest = match &glow {
         Some(glow) => {
             let scene = scene_of(glow.shape().points, &glow.shape().scene)?;
-            Some(glow.sample(&scene.points, &rotations, rng)?)
+            Some((glow.sample(&scene.points, &rotations, rng)?, scene.centre))
         }
         None => None,
     };
@@ -347,8 +348,8 @@ fn sample(args: &SampleArgs) -> anyhow::Result<()> {
         .map(|(i, d)| {
             let q = nalgebra::UnitQuaternion::from_rotation_matrix(&d.rotation);
             let mut row = json!({ "rotation": [q.w, q.i, q.j, q.k], "log_prob_rotation": d.log_prob });
-            if let Some(rest) = &rest {
-                let t = rest[i].translation + scene.centre;
+            if let Some((rest, centre)) = &rest {
+                let t = rest[i].translation + centre;
                 row["translation"] = json!([t.x, t.y, t.z]);
                 row["joints"] = json!(rest[i].joints);
                 row["log_prob"] = json!(d.log_prob + rest[i].log_prob);

@@ -169,8 +169,13 @@ impl Grouping {
                         .filter(|&i| (current[i as usize] - centre).norm_squared() <= r2)
                         .take(level.neighbours),
                 );
-                // The centroid is in its own ball, so at least one neighbour was found.
-                let first = neighbours[start];
+                // The centroid is in its own ball unless its coordinates are not finite.
+                let Some(&first) = neighbours.get(start) else {
+                    return Err(ProposerError::NonFiniteOutput {
+                        what: "the cloud's points",
+                        problem: format!("point {c} is in no ball of radius {}", level.radius),
+                    });
+                };
                 neighbours.resize(start + level.neighbours, first);
             }
             current = centroids.iter().map(|&c| current[c]).collect();
@@ -215,12 +220,6 @@ impl PointNet2 {
             global: Mlp::new(store, &format!("{prefix}.global"), &global, true, rng)?,
             head: Mlp::new(store, &format!("{prefix}.head"), &head, true, rng)?,
         })
-    }
-
-    /// The shape it was built with.
-    #[must_use]
-    pub fn params(&self) -> &PointNet2Params {
-        &self.params
     }
 
     /// One feature per cloud, `[B, feature]`; every cloud has the encoder's `points`.

@@ -6,7 +6,6 @@
 //! origin; the grasps are moved with it. The held-out part is chosen by a hash of the object
 //! id and the grasp's index, so it stays the same grasps as a dataset grows.
 
-use std::collections::HashMap;
 use std::f32::consts::TAU;
 use std::path::{Path, PathBuf};
 
@@ -59,13 +58,25 @@ impl Scene {
         if surface.is_empty() {
             return Err(ProposerError::EmptyCloud);
         }
-        if !(0.0..1.0).contains(&params.table_share) {
+        let valid = (0.0..1.0).contains(&params.table_share)
+            && params.table_reach.is_finite()
+            && params.table_reach >= 0.0;
+        if !valid {
             return Err(ProposerError::InvalidParams {
-                what: "scene.table_share",
-                problem: format!("{} must be in [0, 1): the object needs points", params.table_share),
+                what: "scene",
+                problem: format!(
+                    "table_share {} must be in [0, 1) and table_reach {} finite and ≥ 0",
+                    params.table_share, params.table_reach
+                ),
             });
         }
         let sphere = bounding_sphere(surface);
+        if !sphere.radius.is_finite() || !sphere.center.coords.iter().all(|c| c.is_finite()) {
+            return Err(ProposerError::NonFiniteOutput {
+                what: "the surface's bounding sphere",
+                problem: format!("centre {:?}, radius {}", sphere.center, sphere.radius),
+            });
+        }
         let centre = Vector3::new(sphere.center.x, sphere.center.y, 0.0);
         let table_points = params.table_points(points);
         let object_points = points - table_points;
@@ -233,19 +244,6 @@ impl TrainingSet {
             batch.joints.push(e.joints.clone());
         }
         batch
-    }
-
-    /// Grasps per scene, train and held out: how the set is spread.
-    #[must_use]
-    pub fn counts(&self) -> HashMap<&str, (usize, usize)> {
-        let mut out: HashMap<&str, (usize, usize)> = HashMap::new();
-        for e in &self.train {
-            out.entry(&self.scenes[e.scene].object_id).or_default().0 += 1;
-        }
-        for e in &self.held_out {
-            out.entry(&self.scenes[e.scene].object_id).or_default().1 += 1;
-        }
-        out
     }
 }
 

@@ -6,9 +6,11 @@
 //!
 //! A checkpoint is two files in the models directory, each written whole or not at all: the
 //! weights (`{name}.safetensors`, with the model's shape as metadata, readable from Python)
-//! and Adam's moments (`{name}.adam.safetensors`). A run into a directory that holds them
-//! resumes at their step; each step's batch is drawn from the seed and the step alone, so a
-//! resumed run trains on the same batches as one that never stopped.
+//! and Adam's moments (`{name}.adam.safetensors`), the optimiser first. A run into a directory
+//! that holds them resumes at the weights' step; each step's batch is drawn from the seed and
+//! the step alone, so a resumed run trains on the same batches as one that never stopped. A run
+//! stopped between the two writes leaves the optimiser a checkpoint ahead: resume then keeps
+//! the weights and starts Adam's moments afresh, with a warning.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -359,18 +361,21 @@ fn resume<M: Trainable>(
     }
     let step: usize = parse_step(&found).map_err(|e| e.with_path(&weights))?;
     let adam_bytes = std::fs::read(&optimizer).map_err(|e| ProposerError::from(e).with_path(&optimizer))?;
+    let fresh = adam.clone();
     let adam_meta = adam
         .load_safetensors(model.store().layout(), &adam_bytes)
         .map_err(|e| ProposerError::from(e).with_path(&optimizer))?;
     let adam_step = parse_step(&adam_meta).map_err(|e| e.with_path(&optimizer))?;
     if adam_step != step {
-        return Err(ProposerError::InvalidParams {
-            what: "resume",
-            problem: format!(
-                "the weights are of step {step} and the optimiser of step {adam_step}: the checkpoint in {} is torn",
-                out.display()
-            ),
-        });
+        // A run stopped between the two writes: the optimiser is a checkpoint ahead of the
+        // weights. The weights mark the checkpoint; Adam's moments start afresh.
+        tracing::warn!(
+            weights = step,
+            optimizer = adam_step,
+            dir = %out.display(),
+            "the optimiser file is of another step than the weights; resuming the weights with fresh Adam moments"
+        );
+        *adam = fresh;
     }
     model.store_mut().load_safetensors(&bytes).map_err(|e| e.with_path(&weights))?;
     Ok(step)

@@ -368,16 +368,29 @@ impl GraspGlow {
         let mut h = x.clone();
         let mut log_det = Tensor::zeros(rows, DType::F32, &Device::Cpu)?;
         for step in &self.steps {
-            h = h.broadcast_add(&step.bias)?.broadcast_mul(&step.log_scale.exp()?)?;
-            h = h.matmul(&self.weight(step)?.t()?)?;
+            let (out, coupling_log_det) = self.step_forward(step, &h, condition, dropout)?;
             let per_step = (step.log_scale.sum_all()? + step.log_diag.sum_all()?)?;
-            let (kept, changed) = self.split(step, &h)?;
-            let (log_scale, shift) = self.coupling(step, &kept, condition, dropout)?;
-            let changed = (changed + shift)?.mul(&log_scale.exp()?)?;
-            h = Self::join(step, &kept, &changed)?;
-            log_det = log_det.broadcast_add(&per_step)?.add(&log_scale.sum(1)?)?;
+            log_det = log_det.broadcast_add(&per_step)?.add(&coupling_log_det)?;
+            h = out;
         }
         Ok((h, log_det))
+    }
+
+    /// One step on `h`: ActNorm, the linear map, the coupling. Returns the output and the
+    /// coupling's log-det per example (ActNorm's and the map's are the same for every one).
+    fn step_forward(
+        &self,
+        step: &FlowStep,
+        h: &Tensor,
+        condition: &Tensor,
+        dropout: &mut Option<Dropout<'_>>,
+    ) -> Result<(Tensor, Tensor), ProposerError> {
+        let h = h.broadcast_add(&step.bias)?.broadcast_mul(&step.log_scale.exp()?)?;
+        let h = h.matmul(&self.weight(step)?.t()?)?;
+        let (kept, changed) = self.split(step, &h)?;
+        let (log_scale, shift) = self.coupling(step, &kept, condition, dropout)?;
+        let changed = (changed + shift)?.mul(&log_scale.exp()?)?;
+        Ok((Self::join(step, &kept, &changed)?, log_scale.sum(1)?))
     }
 
     /// Base to data: `x` for each `z` (no gradient).
@@ -508,12 +521,7 @@ impl Trainable for GraspGlow {
             let prefix = self.steps[k].prefix.clone();
             self.store.set(&format!("{prefix}.actnorm.bias"), &bias)?;
             self.store.set(&format!("{prefix}.actnorm.log_scale"), &log_scale)?;
-            let step = &self.steps[k];
-            h = h.broadcast_add(step.bias.as_tensor())?.broadcast_mul(&step.log_scale.exp()?)?;
-            h = h.matmul(&self.weight(step)?.t()?)?;
-            let (kept, changed) = self.split(step, &h)?;
-            let (log_scale, shift) = self.coupling(step, &kept, &condition, &mut None)?;
-            h = Self::join(step, &kept, &(changed + shift)?.mul(&log_scale.exp()?)?)?;
+            h = self.step_forward(&self.steps[k], &h, &condition, &mut None)?.0;
         }
         Ok(())
     }

@@ -25,6 +25,7 @@ use unidex_common::policy::layout::normal;
 
 use crate::ProposerError;
 use crate::net::{Linear, Params, PointNet};
+use crate::preset::Preset;
 use crate::training::{Batch, SceneParams, Trainable};
 
 /// Scene clouds turned and encoded at once when sampling: bounds a query's memory.
@@ -94,16 +95,13 @@ impl GlowParams {
         }
     }
 
-    /// The preset called `name`: `paper`, `cpu` or `smoke`.
-    pub fn preset(name: &str) -> Result<Self, ProposerError> {
-        match name {
-            "paper" => Ok(Self::paper()),
-            "cpu" => Ok(Self::cpu()),
-            "smoke" => Ok(Self::smoke()),
-            _ => Err(ProposerError::InvalidParams {
-                what: "preset",
-                problem: format!("{name:?} is not paper, cpu or smoke"),
-            }),
+    /// The sizes of `preset`.
+    #[must_use]
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Paper => Self::paper(),
+            Preset::Cpu => Self::cpu(),
+            Preset::Smoke => Self::smoke(),
         }
     }
 

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ProposerError;
 use crate::net::{Linear, Mlp, Params, PointNet2, PointNet2Params};
+use crate::preset::Preset;
 use crate::so3::{SO3_VOLUME, equivolumetric_grid, uniform_rotation};
 use crate::training::{Batch, SceneParams, Trainable};
 
@@ -75,16 +76,13 @@ impl IpdfParams {
         }
     }
 
-    /// The preset called `name`: `paper`, `cpu` or `smoke`.
-    pub fn preset(name: &str) -> Result<Self, ProposerError> {
-        match name {
-            "paper" => Ok(Self::paper()),
-            "cpu" => Ok(Self::cpu()),
-            "smoke" => Ok(Self::smoke()),
-            _ => Err(ProposerError::InvalidParams {
-                what: "preset",
-                problem: format!("{name:?} is not paper, cpu or smoke"),
-            }),
+    /// The sizes of `preset`.
+    #[must_use]
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Paper => Self::paper(),
+            Preset::Cpu => Self::cpu(),
+            Preset::Smoke => Self::smoke(),
         }
     }
 
@@ -201,6 +199,11 @@ impl GraspIpdf {
         Ok(log_p.mean_all()?.neg()?)
     }
 
+    /// `ln(|grid| / π²)`: what turns a softmax over the grid into a density on SO(3).
+    fn log_grid_share(&self) -> f64 {
+        (self.grid.len() as f64 / SO3_VOLUME).ln()
+    }
+
     /// `log p(R | X)` on the grid's normalisation, for one rotation per cloud: the density the
     /// reference evaluates held-out grasps by. `[B]`.
     pub fn log_density(
@@ -216,8 +219,7 @@ impl GraspIpdf {
             self.params.query_width(),
         ))?;
         let own = self.scores(features, &queries)?.squeeze(1)?;
-        let log_norm = (self.grid.len() as f64 / SO3_VOLUME).ln();
-        Ok((own.sub(&grid.log_sum_exp(1)?)? + log_norm)?.to_vec1()?)
+        Ok((own.sub(&grid.log_sum_exp(1)?)? + self.log_grid_share())?.to_vec1()?)
     }
 
     /// `k` rotations drawn from the grid for each cloud, by the model's probabilities, each
@@ -229,8 +231,8 @@ impl GraspIpdf {
         rng: &mut impl Rng,
     ) -> Result<Vec<Vec<Draw>>, ProposerError> {
         let scores = self.scores(features, &self.grid_queries)?;
-        let log_p = (scores.broadcast_sub(&scores.log_sum_exp(D::Minus1)?.unsqueeze(1)?)?
-            + (self.grid.len() as f64 / SO3_VOLUME).ln())?;
+        let log_p =
+            (scores.broadcast_sub(&scores.log_sum_exp(D::Minus1)?.unsqueeze(1)?)? + self.log_grid_share())?;
         let log_p: Vec<Vec<f32>> = log_p.to_vec2()?;
         log_p
             .iter()

@@ -14,6 +14,7 @@
 //! - [`propose`]: [`Proposer`](propose::Proposer), whole grasps for an object's surface from
 //!   the two models.
 //! - [`serve`]: the goal queryable on `unidex/<run>/goals`.
+//! - [`Preset`]: the model sizes (paper, cpu, smoke), named once.
 //! - [`ProposerError`]: what can go wrong, for every part of the crate.
 //!
 //! ContactNet, test-time adaptation and the baselines are not built yet.
@@ -23,6 +24,7 @@ mod error;
 pub mod glow;
 pub mod ipdf;
 pub mod net;
+mod preset;
 pub mod propose;
 pub mod serve;
 pub mod so3;
@@ -30,6 +32,7 @@ pub mod synth;
 pub mod training;
 
 pub use error::ProposerError;
+pub use preset::Preset;
 
 const _: () = {
     const fn send_sync<T: Send + Sync>() {}

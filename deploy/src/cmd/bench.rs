@@ -305,8 +305,8 @@ fn bench_proposer(
 ) -> anyhow::Result<serde_json::Value> {
     let rng = &mut ChaCha8Rng::seed_from_u64(0);
     let proposer = Proposer::new(
-        GraspIpdf::new(IpdfParams::preset(preset)?, rng)?,
-        GraspGlow::new(GlowParams::preset(preset)?, rng)?,
+        GraspIpdf::new(IpdfParams::preset(preset.parse()?), rng)?,
+        GraspGlow::new(GlowParams::preset(preset.parse()?), rng)?,
     );
     // A 6 cm box on the table, `points` random points over its faces.
     let cloud: Vec<Point3<f32>> = (0..points)

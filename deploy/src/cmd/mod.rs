@@ -25,6 +25,14 @@ pub(crate) fn params_file<T: serde::de::DeserializeOwned + Default>(
     serde_json::from_str(&text).with_context(|| format!("{}: not valid {what}", path.display()))
 }
 
+/// The object set named on a command line: `bundled` (the procedural set) or a manifest file.
+pub(crate) fn object_set(name: &str) -> anyhow::Result<unidex_common::objects::Manifest> {
+    Ok(match name {
+        "bundled" => unidex_common::objects::bundled_set(),
+        path => unidex_common::objects::Manifest::load(path)?,
+    })
+}
+
 /// The cores this process may use (1 if unknown).
 pub(crate) fn num_cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())

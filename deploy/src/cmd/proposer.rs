@@ -14,7 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use unidex_common::msg::Keys;
-use unidex_common::objects::{Manifest, bundled_set};
+use unidex_common::objects::Manifest;
 use unidex_proposer::glow::{GlowParams, GraspGlow};
 use unidex_proposer::ipdf::{GraspIpdf, IpdfParams};
 use unidex_proposer::propose::Proposer;
@@ -161,22 +161,15 @@ fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn object_set(name: &str) -> anyhow::Result<Manifest> {
-    Ok(match name {
-        "bundled" => bundled_set(),
-        path => Manifest::load(path)?,
-    })
-}
-
 fn train(args: &TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.model != Model::Contact, "--model contact: ContactNet is not built yet");
     keep_large_tensors_on_the_heap();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let objects = object_set(&args.objects)?;
+    let objects = super::object_set(&args.objects)?;
     let stop = super::roles::stop_on_signal()?;
     let mut reports = serde_json::Map::new();
     if matches!(args.model, Model::Ipdf | Model::All) {
-        let shape = IpdfParams::preset(&args.preset)?;
+        let shape = IpdfParams::preset(args.preset.parse()?);
         let (points, scene) = (shape.encoder.points, shape.scene.clone());
         let report =
             train_one::<GraspIpdf>(args, &objects, &shape, points, &scene, TrainParams::ipdf(), &stop)?;
@@ -185,7 +178,7 @@ fn train(args: &TrainArgs) -> anyhow::Result<()> {
         reports.insert("ipdf".into(), value);
     }
     if matches!(args.model, Model::Glow | Model::All) && !stop.load(Ordering::Relaxed) {
-        let shape = GlowParams::preset(&args.preset)?;
+        let shape = GlowParams::preset(args.preset.parse()?);
         let (points, scene) = (shape.points, shape.scene.clone());
         let report =
             train_one::<GraspGlow>(args, &objects, &shape, points, &scene, TrainParams::glow(), &stop)?;
@@ -321,7 +314,7 @@ fn sample(args: &SampleArgs) -> anyhow::Result<()> {
     let ipdf: GraspIpdf = load(&weights_file::<GraspIpdf>(&args.models))?;
     let glow_path = weights_file::<GraspGlow>(&args.models);
     let glow: Option<GraspGlow> = glow_path.exists().then(|| load(&glow_path)).transpose()?;
-    let objects = object_set(&args.objects)?;
+    let objects = super::object_set(&args.objects)?;
     let scene_of = |points: usize, scene: &SceneParams| -> anyhow::Result<Scene> {
         let set = TrainingSet::load(std::slice::from_ref(&args.data), &objects, scene, points, 0.0)?;
         set.scenes.into_iter().find(|s| s.object_id == args.object).with_context(|| {

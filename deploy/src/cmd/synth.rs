@@ -15,7 +15,7 @@ use nalgebra::Isometry3;
 use serde_json::{Value, json};
 use unidex_actor::env::ObjectPool;
 use unidex_common::metrics::{joint_std, rotation_std, translation_std};
-use unidex_common::objects::{DecompositionCache, Manifest, ManifestEntry, ObjectParams, Split, bundled_set};
+use unidex_common::objects::{DecompositionCache, Manifest, ManifestEntry, ObjectParams, Split};
 use unidex_proposer::ProposerError;
 use unidex_proposer::synth::dataset::ObjectGrasps;
 use unidex_proposer::synth::{
@@ -96,10 +96,7 @@ fn synth(args: &SynthArgs, threads: usize) -> anyhow::Result<Value> {
         params.anneal.steps = steps;
     }
     tracing::info!(config = %serde_json::to_string(&params)?, "synthesis parameters");
-    let manifest = match args.objects.as_str() {
-        "bundled" => bundled_set(),
-        path => Manifest::load(path)?,
-    };
+    let manifest = super::object_set(&args.objects)?;
     let entries = select(&manifest, args);
     anyhow::ensure!(
         !entries.is_empty(),
@@ -470,6 +467,7 @@ mod tests {
     use unidex_proposer::synth::GraspRecord;
 
     use super::*;
+    use unidex_common::objects::bundled_set;
 
     #[test]
     fn diversity_is_measured_in_the_object_frame_over_valid_grasps() {
